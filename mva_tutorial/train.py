@@ -118,8 +118,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
     if world > 1:
         dist.init_process_group("nccl" if device == "cuda" else "gloo")
     dev = torch.device(f"cuda:{local_rank}" if device == "cuda" else "cpu")
-    if device == "cpu" and world == 1:
-        torch.set_num_threads(min(2, os.cpu_count() or 1))
+    if device == "cpu" and world == 1 and not os.environ.get("OMP_NUM_THREADS"):
+        torch.set_num_threads(min(2, os.cpu_count() or 1))  # OMP_NUM_THREADS, when set, wins
     torch.manual_seed(cfg.seed + rank)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
