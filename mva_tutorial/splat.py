@@ -19,58 +19,26 @@ adjoint (transpose): ``<splat(x, f), V> = <f, sample(V, x)>`` for every volume V
 
 How the fast splat works
 ------------------------
-A point's 8 cells are its *base* cell ``floor(u)`` (u the continuous cell index) plus the 8
-offsets ``(dx, dy, dz) in {0, 1}^3``. Instead of 8 scatters of ``C + 1`` numbers per point, each
-point adds one wide row ``w_corner (8) x [w F, w] (C + 1)`` to its base cell in a buffer
-``(R+1)^3 x 8 x (C+1)``, and three shifted dense adds (one per axis) then fold the buffer into
-the grid. The grid is padded by one cell so that corners outside it land in padding ("trash")
-cells that the fold drops: no boolean indexing, no out-of-range index. Points are sorted by
-base cell (one 1-D integer sort) so the scatter walks memory in order, and processed in chunks
-of a few thousand so the wide rows stay in cache; the loop runs over chunks, never over single
-points, pixels or views. The backward pass (a small autograd.Function) mirrors it. Memory: the
-wide buffer holds ``8 (C+1) (R+1)^3`` numbers (20 MB at R = 32, C = 16), reused for every grid.
+See :mod:`mva_tutorial._scatter` (sorted wide rows folded into the grid; a direct path for
+sparse grids). The backward pass mirrors it.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 
 import torch
 
+from ._scatter import _one_thread, _splat
 from ._validate import as_float_mask, check_finite, check_floating, check_shape
 from .grid import sample_volume, to_grid_sample_coords
-from .symmetry import TYPES, closure, closure_size
+from .symmetry import TYPES, closure, closure_size, foreground_index, gather_pixels
 
 __all__ = ["EPS", "aggregate", "cell_weights", "hat_weight", "lift", "sample_volume",
            "splat_points", "splat_points_reference", "to_grid_sample_coords"]
 
 EPS = 1e-6
 """Floor of the view-summed weight W in :func:`aggregate` (cells with less read as empty)."""
-
-_CHUNK = 2048  # points per scatter chunk: 2048 x 8 x 17 floats (1.1 MB) stay in cache
-
-
-def _one_thread(fn):
-    """Run ``fn`` with one intra-op CPU thread (restored afterwards, also on error).
-
-    The splat is a few hundred small kernels (a few per chunk); with several OpenMP threads each
-    of them ends in a barrier, and on a busy CPU a barrier waits for a descheduled thread. On 2
-    shared cores one thread costs at most ~20% on an idle machine and is several times faster
-    on a loaded one (benchmarks/bench_splat.py).
-    """
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        n = torch.get_num_threads()
-        if n == 1:
-            return fn(*args, **kwargs)
-        torch.set_num_threads(1)
-        try:
-            return fn(*args, **kwargs)
-        finally:
-            torch.set_num_threads(n)
-    return wrapper
-
 
 def _check_resolution(resolution) -> int:
     if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 1:
@@ -109,135 +77,6 @@ def _check_finite_fast(x: torch.Tensor, name: str) -> None:
     """:func:`check_finite` with a one-pass fast path: a finite sum means every entry is finite."""
     if x.numel() and not bool(torch.isfinite(x.detach().sum())):
         check_finite(x, name)  # NaN/inf present (or the sum overflowed): the exact check decides
-
-
-def _sorted_corners(points: torch.Tensor, r: int, point_w: torch.Tensor,
-                    skip: torch.Tensor | None):
-    """Sort the points by base cell; compute their weighted corner weights in that order.
-
-    Returns ``base (B*N,)`` int64 index into the padded ``(R+1)^3`` base grid of each sorted
-    point, ``pidx (B*N,)`` the sorted order (indices into the flattened points), ``fw (8, B*N)``
-    the corner weights of the sorted points times ``point_w`` (differentiable in both; row
-    ``d = 4 dx + 2 dy + dz``) and ``counts`` (per batch, the points that contribute: they come
-    first in each batch's block of N sorted points, the others are sorted last and skipped).
-    """
-    nb, n = points.shape[:2]
-    p = r + 1
-    p3 = p ** 3
-    # continuous cell index (centres at integers 0..R-1), rounded exactly as grid_sample does
-    uc = ((points.reshape(-1, 3) + 0.5) * r - 0.5).clamp(-1.0, float(r))
-    with torch.no_grad():
-        i0 = uc.floor().clamp_(-1, r - 1)  # base corner in [-1, R-1], exact integers
-        active = ((uc > -1) & (uc < r)).all(-1)  # some corner weight lies inside the grid
-        if skip is not None:
-            active &= ~skip.reshape(-1)
-        exact = i0 if p3 < 2 ** 24 else i0.double()  # integer-valued floats stay exact
-        base = torch.mv(exact, exact.new_tensor([p * p, p, 1.0])) + (p * p + p + 1)  # padded
-        itype = torch.int32 if nb * (p3 + 1) < 2 ** 31 else torch.int64  # int32 sorts faster
-        key = torch.where(active, base, p3).to(itype).view(nb, n)
-        key += (p3 + 1) * torch.arange(nb, dtype=itype, device=key.device)[:, None]
-        key, pidx = key.view(-1).sort(stable=True)  # 1-D integer sort: fast on CPU
-        base = (key % (p3 + 1)).long()
-        counts = active.view(nb, n).sum(1).tolist()
-    f = (uc - i0).index_select(0, pidx).t()  # (3, B*N) fractional parts in [0, 1]
-    w = torch.stack([1.0 - f, f], dim=1)  # (3, 2, B*N): weights of offsets 0 and 1 per axis
-    wx = w[0] * point_w.reshape(-1).index_select(0, pidx)
-    fw = wx[:, None, None] * w[1][None, :, None] * w[2][None, None, :]  # (2, 2, 2, B*N)
-    return base, pidx, fw.view(8, -1), counts
-
-
-def _fold(buf: torch.Tensor, r: int, out: torch.Tensor, tmp: tuple) -> None:
-    """Fold the wide buffer ``((R+1)^3, 8, C1)`` into the grid ``out (C1, R, R, R)``.
-
-    Cell i receives corner d of base ``i + 1 - d`` (padded index); base rows 0 and R hold the
-    corners that fall outside the grid, which are dropped here. Folded one axis at a time into
-    the scratch tensors ``tmp`` of :func:`_fold_scratch`.
-    """
-    p, c1 = r + 1, buf.shape[-1]
-    b, (z, y) = buf.view(p, p, p, 2, 2, 2, c1), tmp
-    torch.add(b[:, :, 1:, :, :, 0], b[:, :, :-1, :, :, 1], out=z)  # (P, P, R, 2, 2, C1)
-    torch.add(z[:, 1:, :, :, 0], z[:, :-1, :, :, 1], out=y)  # (P, R, R, 2, C1)
-    torch.add(y[1:, :, :, 0], y[:-1, :, :, 1], out=out.permute(1, 2, 3, 0))  # (R, R, R, C1)
-
-
-def _fold_scratch(r: int, c1: int, like: torch.Tensor) -> tuple:
-    p = r + 1
-    return like.new_empty(p, p, r, 2, 2, c1), like.new_empty(p, r, r, 2, c1)
-
-
-def _unfold(grad: torch.Tensor, r: int, out: torch.Tensor, tmp: tuple) -> None:
-    """Adjoint of :func:`_fold`: ``grad (C1, R, R, R) -> out ((R+1)^3, 8, C1)``."""
-    p, c1 = r + 1, grad.shape[0]
-    x, (z, y) = grad.permute(1, 2, 3, 0), tmp  # (R, R, R, C1)
-    b = out.view(p, p, p, 2, 2, 2, c1)
-    for t, s in ((y, x), (z.transpose(0, 1), y.transpose(0, 1)),
-                 (b.transpose(0, 2), z.transpose(0, 2))):  # t[1:, ..., 0] = s = t[:-1, ..., 1]
-        t[1:, ..., 0, :], t[:-1, ..., 1, :] = s, s
-        t[0, ..., 0, :], t[-1, ..., 1, :] = 0.0, 0.0
-
-
-class _WideScatter(torch.autograd.Function):
-    """``(fw (8, n), feats (m, C)) -> (B, C+1, R, R, R)``: the chunked wide scatter and fold.
-
-    Sorted point s adds the wide row ``fw[:, s] x [feats[ridx[s]], 1]`` to base row ``base[s]``
-    of its batch; ``ranges`` lists ``(batch, start, end)`` of the sorted arrays. Channel C is W.
-    """
-
-    @staticmethod
-    @_one_thread
-    def forward(ctx, fw, feats, base, ridx, ranges, r, n_batch):
-        c = feats.shape[1]
-        out = feats.new_zeros(n_batch, c + 1, r, r, r)
-        buf = feats.new_empty((r + 1) ** 3, 8, c + 1)
-        rows_buf = feats.new_empty(_CHUNK, 8, c + 1)
-        scratch = _fold_scratch(r, c + 1, feats)
-        for b, s0, e0 in ranges:
-            buf.zero_()
-            for s in range(s0, e0, _CHUNK):
-                e = min(s + _CHUNK, e0)
-                rows, f = rows_buf[: e - s], fw[:, s:e].t()  # (k, 8, C+1), (k, 8)
-                torch.mul(f[:, :, None], feats.index_select(0, ridx[s:e])[:, None, :],
-                          out=rows[:, :, :c])
-                rows[:, :, c] = f
-                buf.view(-1, 8 * (c + 1)).index_add_(0, base[s:e], rows.view(e - s, -1))
-            _fold(buf, r, out[b], scratch)
-        ctx.save_for_backward(fw, feats, base, ridx)
-        ctx.ranges, ctx.r = ranges, r
-        return out
-
-    @staticmethod
-    @_one_thread
-    def backward(ctx, grad_out):
-        fw, feats, base, ridx = ctx.saved_tensors
-        need_fw, need_feats = ctx.needs_input_grad[:2]
-        c, r = feats.shape[1], ctx.r
-        g_fw = torch.zeros_like(fw) if need_fw else None
-        g_feats = torch.zeros_like(feats) if need_feats else None
-        grid = feats.new_empty((r + 1) ** 3, 8, c + 1)
-        scratch = _fold_scratch(r, c + 1, feats)
-        for b, s0, e0 in ctx.ranges:
-            _unfold(grad_out[b], r, grid, scratch)
-            for s in range(s0, e0, _CHUNK):
-                e = min(s + _CHUNK, e0)
-                g = grid.index_select(0, base[s:e])  # (k, 8, C+1)
-                if need_fw:
-                    v = feats.index_select(0, ridx[s:e])
-                    g_fw[:, s:e] = ((g[:, :, :c] * v[:, None, :]).sum(-1) + g[:, :, c]).t()
-                if need_feats:
-                    f = fw[:, s:e].t()
-                    g_feats.index_add_(0, ridx[s:e], (g[:, :, :c] * f[:, :, None]).sum(1))
-        return g_fw, g_feats, None, None, None, None, None
-
-
-def _splat(points, feats, group, r, point_w, skip=None):
-    """Core: points ``(B, N, 3)``, feature rows ``feats (B*N // group, C)`` (point n reads row
-    ``n // group``), per-point weights ``point_w (B, N)`` and optional ``skip (B, N)`` (points
-    known to contribute nothing, gradients included). Returns ``(B, C+1, R, R, R)``."""
-    nb, n = points.shape[:2]
-    base, pidx, fw, counts = _sorted_corners(points, r, point_w, skip)
-    ridx = pidx if group == 1 else pidx // group
-    ranges = [(b, b * n, b * n + c) for b, c in enumerate(counts) if c > 0]
-    return _WideScatter.apply(fw, feats, base, ridx, ranges, r, nb)
 
 
 def _check_points(points, feats, weights):
@@ -348,17 +187,26 @@ def lift(coords: torch.Tensor, probs: torch.Tensor, feats: torch.Tensor, masks: 
     dtype = feats.dtype
     m = as_float_mask(masks, feats)
     check_finite(m, "masks")
-    xyz = coords.to(dtype).reshape(bk, g, 3, hw).permute(0, 3, 1, 2)  # (BK, HW, G, 3)
+    # Only foreground pixels are lifted: ``idx (BK, n)`` keeps them (padded with background
+    # pixels of mask 0, which add nothing), so n ~ H*W / 10 pixels per view instead of H*W.
+    m = m.reshape(bk, hw)
+    idx = foreground_index(m)
+    xyz = gather_pixels(coords.to(dtype).reshape(bk, g, 3, hw), idx)  # (BK, G, 3, n)
+    pw = gather_pixels(probs.to(dtype).reshape(bk, g, hw), idx)  # (BK, G, n)
+    rows = gather_pixels(feats.reshape(bk, c, hw), idx)  # (BK, C, n)
+    m = gather_pixels(m, idx)  # (BK, n)
+    n = m.shape[1]
+    xyz = xyz.permute(0, 3, 1, 2)  # (BK, n, G, 3)
     pts = torch.cat([closure(xyz[:, :, i], t, n_cont) for i, t in enumerate(types)], dim=2)
     m_tot = pts.shape[2]  # total closure points per pixel, sum_g M_g
     sizes_g = torch.tensor([closure_size(t, n_cont) for t in types], device=coords.device)
-    pw = probs.to(dtype).reshape(bk, g, hw).transpose(1, 2) * m.reshape(bk, hw, 1)  # (BK,HW,G)
-    pw = pw.repeat_interleave(sizes_g, dim=2, output_size=m_tot)  # (BK, HW, M_tot)
+    pw = pw.transpose(1, 2) * m[..., None]  # (BK, n, G)
+    pw = pw.repeat_interleave(sizes_g, dim=2, output_size=m_tot)  # (BK, n, M_tot)
     skip = None if pw.requires_grad else pw == 0
     if skip is None and not m.requires_grad:
-        skip = (m.reshape(bk, hw, 1) == 0).expand(bk, hw, m_tot)
-    rows = feats.reshape(bk, c, hw).transpose(1, 2).reshape(bk * hw, c)  # one row per pixel
-    out = _splat(pts.reshape(bk, hw * m_tot, 3), rows, m_tot, r, pw.reshape(bk, -1),
+        skip = (m[..., None] == 0).expand(bk, n, m_tot)
+    rows = rows.transpose(1, 2).reshape(bk * n, c)  # one row per (kept) pixel
+    out = _splat(pts.reshape(bk, n * m_tot, 3), rows, m_tot, r, pw.reshape(bk, -1),
                  None if skip is None else skip.reshape(bk, -1))
     out = out.view(b, k, c + 1, r, r, r)
     return out[:, :, :c], out[:, :, c:]

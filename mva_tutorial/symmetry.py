@@ -139,10 +139,50 @@ def _check_loss_inputs(coords, probs, mask, types):
     return sizes
 
 
-def _foreground_mean(per_pixel: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Mean of ``per_pixel (B, H, W)`` over foreground pixels; 0 (finite) when there are none."""
-    m = as_float_mask(mask[:, 0], per_pixel)
+def foreground_index(mask: torch.Tensor) -> torch.Tensor | None:
+    """Indices ``(N, n)`` of the non-zero entries of ``mask (N, P)``, padded per row.
+
+    Row i lists its foreground positions first (in increasing order), then background ones,
+    and every row keeps ``n`` = the largest foreground count, so gathering with it keeps all
+    of the foreground and drops most of the background (background pixels outnumber the
+    object's ten to one in a typical view). ``None`` when nothing would be dropped or when
+    ``mask`` requires grad (its zeros then still carry gradients). Used by the losses and by
+    :func:`mva_tutorial.splat.lift`, whose results do not change (padded entries have mask 0).
+    """
+    if mask.requires_grad:
+        return None
+    fg = mask != 0
+    n = int(fg.sum(1).max()) if fg.numel() else 0
+    if n >= mask.shape[1]:
+        return None
+    return torch.argsort((~fg).to(torch.uint8), dim=1, stable=True)[:, :max(n, 1)]
+
+
+def gather_pixels(x: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
+    """``x (B, ..., H*W)`` -> ``(B, ..., n)`` at ``idx (B, n)`` (``x`` itself when idx is None)."""
+    if idx is None:
+        return x
+    shape = x.shape[:-1]
+    flat = x.reshape(shape[0], -1, x.shape[-1])
+    out = flat.gather(2, idx[:, None, :].expand(-1, flat.shape[1], -1))
+    return out.reshape(*shape, idx.shape[1])
+
+
+def _foreground_mean(per_pixel: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """Mean of ``per_pixel (B, P)`` weighted by the float mask ``m (B, P)``; 0 (finite) when the
+    mask is empty."""
     return (per_pixel * m).sum() / m.sum().clamp_min(1.0)
+
+
+def _pack(coords, probs, mask):
+    """Flatten the pixels and keep the foreground ones: ``coords (B, G, 3, n)``,
+    ``probs (B, G, n)``, float mask ``(B, n)`` (n <= H*W; padded entries have mask 0)."""
+    b, g, _, h, w = coords.shape
+    m = as_float_mask(mask[:, 0], coords).reshape(b, h * w)
+    idx = foreground_index(m)
+    return (gather_pixels(coords.reshape(b, g, 3, h * w), idx),
+            gather_pixels(probs.to(coords.dtype).reshape(b, probs.shape[1], h * w), idx),
+            gather_pixels(m, idx))
 
 
 def coord_loss(coords: torch.Tensor, probs: torch.Tensor, target: torch.Tensor,
@@ -162,11 +202,14 @@ def coord_loss(coords: torch.Tensor, probs: torch.Tensor, target: torch.Tensor,
     sizes = _check_loss_inputs(coords, probs, mask, types)
     check_shape(target, "target", ("B", 3, "H", "W"), sizes)
     check_finite(target, "target")
-    t = target.to(coords.dtype).permute(0, 2, 3, 1)  # (B, H, W, 3)
-    per_type = [min_closure_distance(coords[:, g].permute(0, 2, 3, 1), t, sym)
-                for g, sym in enumerate(types)]  # G x (B, H, W)
-    dist = torch.stack(per_type, dim=1)  # (B, G, H, W)
-    return _foreground_mean((probs.to(coords.dtype) * dist).sum(1), mask)
+    b, g = coords.shape[:2]
+    both = torch.cat([coords, target.to(coords.dtype)[:, None]], dim=1)  # (B, G+1, 3, H, W)
+    both, p, m = _pack(both, probs, mask)  # foreground pixels only: (B, G+1, 3, n), ...
+    t = both[:, g].transpose(1, 2)  # (B, n, 3)
+    per_type = [min_closure_distance(both[:, i].transpose(1, 2), t, sym)
+                for i, sym in enumerate(types)]  # G x (B, n)
+    dist = torch.stack(per_type, dim=1)  # (B, G, n)
+    return _foreground_mean((p * dist).sum(1), m)
 
 
 def spurious_loss(coords: torch.Tensor, probs: torch.Tensor, distance_field: torch.Tensor,
@@ -191,16 +234,16 @@ def spurious_loss(coords: torch.Tensor, probs: torch.Tensor, distance_field: tor
     sizes = _check_loss_inputs(coords, probs, mask, types)
     check_shape(distance_field, "distance_field", (sizes["B"], 1, "S", "S", "S"))
     check_finite(distance_field, "distance_field")
-    b, _, _, h, w = coords.shape
+    b = coords.shape[0]
     field = distance_field.to(coords.dtype)
+    xyz, p, m = _pack(coords, probs, mask)  # foreground pixels only: (B, G, 3, n), ...
     per_type = []
     for g, sym in enumerate(types):
-        pts = closure(coords[:, g].permute(0, 2, 3, 1), sym, n)  # (B, H, W, M, 3)
-        m = pts.shape[-2]
-        d = sample_distance_field(field, pts.reshape(b, -1, 3)).reshape(b, h, w, m)
-        per_type.append(d.amax(-1))  # (B, H, W)
-    dist = torch.stack(per_type, dim=1)  # (B, G, H, W)
-    return _foreground_mean((probs.to(coords.dtype) * dist).sum(1), mask)
+        pts = closure(xyz[:, g].transpose(1, 2), sym, n)  # (B, n, M, 3)
+        d = sample_distance_field(field, pts.reshape(b, -1, 3)).reshape(pts.shape[:3])
+        per_type.append(d.amax(-1))  # (B, n)
+    dist = torch.stack(per_type, dim=1)  # (B, G, n)
+    return _foreground_mean((p * dist).sum(1), m)
 
 
 def orbit_representative(points: torch.Tensor, sym: str, n: int = 16) -> torch.Tensor:

@@ -7,6 +7,7 @@ import itertools
 import pytest
 import torch
 
+import mva_tutorial._scatter as SC
 import mva_tutorial.splat as S
 from mva_tutorial.splat import (
     aggregate,
@@ -19,6 +20,14 @@ from mva_tutorial.splat import (
 from mva_tutorial.symmetry import TYPES, closure
 
 torch.set_num_threads(2)
+
+
+@pytest.fixture(params=["wide", "direct"])
+def scatter_path(request, monkeypatch):
+    """Run a test through both scatter paths: the wide buffer + folds, and the direct adds."""
+    per_cell = 0.0 if request.param == "wide" else float("inf")
+    monkeypatch.setattr(SC, "_WIDE_POINTS_PER_CELL", per_cell)
+    return request.param
 
 
 def _gen(seed: int) -> torch.Generator:
@@ -56,7 +65,7 @@ def _loop_reference(points, feats, weights, r):
 
 
 @pytest.mark.parametrize("r", [8, 5])
-def test_matches_grid_sample_adjoint_inside_and_outside(r):
+def test_matches_grid_sample_adjoint_inside_and_outside(r, scatter_path):
     pts, feats, w = _random_points(3, 5000, 6, seed=r)  # > 2 chunks, ~half partly outside
     v, wsum = splat_points(pts, feats, w, r)
     v_ref, w_ref = splat_points_reference(pts, feats, w, r)
@@ -75,7 +84,7 @@ def test_reference_is_the_adjoint_of_sampling():
     torch.testing.assert_close(lhs, rhs)
 
 
-def test_matches_naive_loop():
+def test_matches_naive_loop(scatter_path):
     pts, feats, w = _random_points(2, 6, 3, lo=-0.65, hi=0.65, seed=5, dtype=torch.float64)
     pts[0, 0] = torch.tensor([0.49, -0.51, 0.0], dtype=torch.float64)  # across two faces
     v, wsum = splat_points(pts, feats, w, 3)
@@ -193,14 +202,14 @@ def test_hat_weight():
 
 
 @pytest.mark.parametrize("chunk", [2048, 5])
-def test_gradcheck_points_feats_weights(monkeypatch, chunk):
-    monkeypatch.setattr(S, "_CHUNK", chunk)  # 5: many chunks, also in the backward
+def test_gradcheck_points_feats_weights(monkeypatch, chunk, scatter_path):
+    monkeypatch.setattr(SC, "_CHUNK", chunk)  # 5: many chunks, also in the backward
     pts, feats, w = _random_points(2, 14, 2, lo=-0.6, hi=0.6, seed=12, dtype=torch.float64)
     args = [t.requires_grad_() for t in (pts, feats, w)]
     assert torch.autograd.gradcheck(lambda p, f, q: splat_points(p, f, q, 3), args)
 
 
-def test_gradcheck_feats_only_and_weights_only():
+def test_gradcheck_feats_only_and_weights_only(scatter_path):
     pts, feats, w = _random_points(1, 10, 3, seed=13, dtype=torch.float64)
     f = feats.clone().requires_grad_()
     assert torch.autograd.gradcheck(lambda f: splat_points(pts, f, w, 3), (f,))
@@ -238,7 +247,7 @@ def _lift_reference(coords, probs, feats, masks, r, n_cont, types):
 
 
 @pytest.mark.parametrize("types", [TYPES, ("identity",), ("rot4_z", "reflect_y")])
-def test_lift_matches_closure_reference(types):
+def test_lift_matches_closure_reference(types, scatter_path):
     coords, probs, feats, masks = _views(types=types)
     v, w = lift(coords, probs, feats, masks, 6, n_cont=5, types=types)
     assert v.shape == (2, 3, 4, 6, 6, 6) and w.shape == (2, 3, 1, 6, 6, 6)
@@ -285,7 +294,7 @@ def test_lift_errors():
         lift(bad, probs, feats, masks, 5)
 
 
-def test_lift_gradcheck():
+def test_lift_gradcheck(scatter_path):
     types = ("identity", "reflect_y", "rot_cont_z")
     coords, probs, feats, masks = _views(b=1, k=2, c=2, h=2, w=3, types=types, seed=17,
                                          dtype=torch.float64)

@@ -3,11 +3,14 @@ import math
 import pytest
 import torch
 
+from mva_tutorial.grid import sample_distance_field
 from mva_tutorial.symmetry import (
     TYPES,
     closure,
     closure_size,
     coord_loss,
+    foreground_index,
+    gather_pixels,
     min_closure_distance,
     spurious_loss,
     symmetry_matrices,
@@ -172,6 +175,34 @@ def test_spurious_loss_on_and_off_surface():
     l_rot = spurious_loss(pts, probs1, ball, mask, types=("rot2_z",))
     assert float(l_id) < 0.03
     assert float(l_rot) > 0.5
+
+
+def test_spurious_loss_value_matches_definition():
+    """Only foreground pixels count (the loss gathers them before sampling the field)."""
+    coords, probs, _, mask = _loss_inputs()
+    field = torch.rand(2, 1, 8, 8, 8, dtype=torch.float64)
+    loss = spurious_loss(coords, probs, field, mask, n=6)
+    total, count = 0.0, 0
+    for b in range(2):
+        for i, j in mask[b, 0].nonzero().tolist():
+            count += 1
+            for g, sym in enumerate(TYPES):
+                pts = closure(coords[b, g, :, i, j], sym, 6)  # (M, 3)
+                d = sample_distance_field(field[b:b + 1], pts[None])[0].max()
+                total += float(probs[b, g, i, j] * d)
+    assert 0 < count < mask[:, 0].numel()
+    assert math.isclose(float(loss), total / count, rel_tol=1e-10)
+
+
+def test_foreground_index_keeps_every_foreground_pixel():
+    mask = torch.tensor([[0, 1, 0, 1, 0, 0], [1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]).bool()
+    idx = foreground_index(mask)
+    assert idx.shape == (3, 2)
+    assert idx[0].tolist() == [1, 3] and idx[1, 0] == 0 and not mask[2, idx[2]].any()
+    x = torch.arange(18.0).reshape(3, 1, 6)
+    assert gather_pixels(x, idx)[0, 0].tolist() == [1.0, 3.0]
+    assert foreground_index(torch.ones(2, 4, dtype=torch.bool)) is None  # nothing to drop
+    assert foreground_index(torch.rand(2, 4, requires_grad=True)) is None  # zeros carry grads
 
 
 def test_spurious_loss_gradcheck():

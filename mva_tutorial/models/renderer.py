@@ -56,8 +56,9 @@ def sample_frustum(volume: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     grid = to_grid_sample_coords(points.to(volume.dtype)).reshape(b, n_views * d, h, w, 3)
     out = F.grid_sample(volume, grid, mode="bilinear", padding_mode="zeros",
                         align_corners=False)  # (B, C, V*D, Hc, Wc)
-    out = out.view(b, c, n_views, d, h, w).transpose(1, 2).reshape(b * n_views, c, d, h, w)
-    return out.contiguous(memory_format=torch.channels_last_3d)
+    # one copy to (B, V, D, Hc, Wc, C), which *is* (B*V, C, D, Hc, Wc) in channels_last_3d
+    out = out.view(b, c, n_views, d, h, w).permute(0, 2, 3, 4, 5, 1).contiguous()
+    return out.view(b * n_views, d, h, w, c).permute(0, 4, 1, 2, 3)
 
 
 def ray_points(K: torch.Tensor, cam2world: torch.Tensor, grid: int, depths: torch.Tensor,
