@@ -41,7 +41,10 @@ def real_batch():
     if "train" not in data.built_splits(data.dataset_root("small")):
         return None
     ds = data.MVADataset("train", 4, 5, config="small", build=False)
-    return torch.utils.data.default_collate([ds[i] for i in range(4)])
+    # four objects of four different categories (the split is stored category by category),
+    # so the share of foreground pixels is a typical one (thin aeroplanes alone have half of it)
+    picks = [i * len(ds) // 4 for i in range(4)]
+    return torch.utils.data.default_collate([ds[i] for i in picks])
 
 
 def main() -> None:
@@ -71,6 +74,9 @@ def main() -> None:
     med = statistics.median(times)
     print(f"method={args.method} threads={args.threads} batch: 4 objects x 4 views, 64x64, "
           f"32^3, renderer on ({source})")
+    if "category" in batch:
+        print(f"  categories {list(batch['category'])}, foreground "
+              f"{batch['mask'].float().mean():.1%} of the input pixels")
     print(f"seconds per training step: median {med:.3f}  min {min(times):.3f}  "
           f"max {max(times):.3f}  (target <= 1.0)")
     # breakdown of one step with the autograd profiler's coarse timers
