@@ -33,8 +33,7 @@ class TrainingLoss(nn.Module):
     """Wraps a model so that one ``forward(batch)`` returns the loss terms of a training step.
 
     Everything that has parameters runs inside this forward, so DistributedDataParallel can
-    wrap it and synchronise every gradient. This one is ours: L_c, L_c with uniform type
-    weights (``coord_all``), L_s, L_vol and L_vs.
+    wrap it and synchronise every gradient. This one is ours: L_c, L_s, L_vol and L_vs.
     """
 
     def __init__(self, model: nn.Module):
@@ -52,12 +51,8 @@ class TrainingLoss(nn.Module):
         target = batch["nocs"].flatten(0, 1) - 0.5  # centred canonical coordinates
         field = batch["distance_field"].repeat_interleave(k, dim=0)  # (B*K, 1, S, S, S)
         views = m.render(out["volume"], batch["K"], batch["novel_cam2world"])  # (B, V, 3, H, W)
-        uniform = torch.full_like(probs, 1.0 / probs.shape[1])  # every type counts the same
         return {
             "coord": coord_loss(coords, probs, target, mask, types=c.types),
-            # L_c with uniform weights: every type's coordinates keep learning even where P^g is
-            # near 0, so a type that is right but not yet believed can still win (see below)
-            "coord_all": coord_loss(coords, uniform, target, mask, types=c.types),
             "spurious": spurious_loss(coords, probs, field, mask, n=c.n_cont, types=c.types),
             "vol": occupancy_loss(out["occupancy_logits"], batch["occupancy"]),
             "view": (views - batch["novel_rgb"]).abs().mean(),
@@ -103,16 +98,7 @@ class MethodSpec:
         return {f.name for f in dataclasses.fields(self.config_class)}
 
 
-# Why coord_all and a heavier L_s: with unit weights and L_c + L_s alone, the first run put 99 %
-# of every pixel's probability on rot_cont_z, for every category. Its L_c only measures
-# (radius, height), the easiest target early on; once P^g of the other types is near 0, eq. 1
-# scales their coordinates' gradients by P^g, so they stop learning and can never win the
-# softmax back (a chair's reflect_y would cost about as much as the circle by then: L_c 0.12 +
-# L_s 0.05 against 0.11 + 0.07). coord_all (L_c with uniform weights, which leaves the
-# probabilities alone) keeps every type's coordinates training, and weight 3 on L_s makes
-# predicting a symmetry the object does not have cost clearly more than it saves in L_c.
-# ours_nosym uses the same weights ("otherwise identical"; for one type coord_all = L_c).
-_OURS_WEIGHTS = dict(coord=1.0, coord_all=0.5, spurious=3.0, vol=1.0, view=1.0)
+_OURS_WEIGHTS = dict(coord=1.0, spurious=1.0, vol=1.0, view=1.0)
 
 METHODS: dict[str, MethodSpec] = {
     "ours": MethodSpec(MultiViewAggregator, ModelConfig, TrainingLoss, _OURS_WEIGHTS,
