@@ -34,6 +34,33 @@ def predict_types(model, rgb: torch.Tensor, mask: torch.Tensor) -> dict[str, tor
     return {"probs": probs, "coords": coords, "best": best, "best_coords": best_coords}
 
 
+def type_shares(model, items, n_views: int = 4) -> dict[str, dict[str, float]]:
+    """Where the probability goes: per category, the mean ``P^g`` over the foreground pixels.
+
+    Args:
+        model: a model with ``encoder`` and ``config.types`` (ours, ours_nosym).
+        items: dataset items (dicts with ``rgb (K, 3, H, W)``, ``mask (K, 1, H, W)`` and
+            ``category``); the first ``n_views`` views of each are used.
+
+    Returns:
+        ``{category: {type: share}}`` (the shares of one category sum to 1), plus the key
+        ``"mean"``: the mean over the categories, each counting once.
+    """
+    types = tuple(model.config.types)
+    acc: dict[str, list[torch.Tensor]] = {}
+    for item in items:
+        mask = item["mask"][:n_views]
+        probs = predict_types(model, item["rgb"][:n_views], mask)["probs"]  # (K, G, H, W)
+        fg = mask[:, 0].bool()
+        if fg.any():
+            acc.setdefault(item["category"], []).append(probs.permute(1, 0, 2, 3)[:, fg].mean(1))
+    if not acc:
+        raise ValueError("no foreground pixel in any item: nothing to measure")
+    out = {c: dict(zip(types, torch.stack(v).mean(0).tolist())) for c, v in acc.items()}
+    out["mean"] = {t: float(np.mean([out[c][t] for c in acc])) for t in types}
+    return out
+
+
 def plot_type_maps(model, item: dict, view: int = 0, size: float = 1.6):
     """Input image, P^g for every type, the predicted coordinate and the true NOCS of one view.
 

@@ -2,9 +2,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import pytest  # noqa: E402
 import torch  # noqa: E402
 
-from mva_tutorial.analysis import plot_type_maps, predict_types  # noqa: E402
+from mva_tutorial.analysis import plot_type_maps, predict_types, type_shares  # noqa: E402
 from mva_tutorial.methods import build_model  # noqa: E402
 
 
@@ -22,3 +23,19 @@ def test_type_maps():
     assert torch.equal(pred["best_coords"][0, :, 10, 10], pred["coords"][0, g, :, 10, 10])
     fig, _ = plot_type_maps(model, item)
     assert len(fig.axes) == 1 + 5 + 2
+
+
+def test_type_shares_sum_to_one_per_category():
+    model = build_model("ours", "tiny")
+    mask = torch.zeros(3, 1, 32, 32, dtype=torch.bool)
+    mask[:, :, 8:24, 8:24] = True
+    items = [{"rgb": torch.rand(3, 3, 32, 32), "mask": mask, "category": c}
+             for c in ("chair", "chair", "lamp")]
+    shares = type_shares(model, items, n_views=2)
+    assert set(shares) == {"chair", "lamp", "mean"}
+    for row in shares.values():
+        assert list(row) == list(model.config.types) and abs(sum(row.values()) - 1) < 1e-5
+    empty = [{"rgb": torch.rand(1, 3, 32, 32), "mask": torch.zeros(1, 1, 32, 32, dtype=torch.bool),
+              "category": "chair"}]
+    with pytest.raises(ValueError, match="no foreground"):
+        type_shares(model, empty)
