@@ -164,8 +164,9 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
             with open(log_path, "a") as f:
                 f.write(json.dumps(record) + "\n")
 
-    if rank == 0 and step == 0:
-        log({"event": "start", "config": dataclasses.asdict(cfg), "version": __version__,
+    if rank == 0:  # a resumed run says so: its log may repeat the steps after the checkpoint
+        log({"event": "start" if step == 0 else "resume", "step": step,
+             "config": dataclasses.asdict(cfg), "version": __version__,
              "world_size": world, "device": device, "threads": torch.get_num_threads()})
     bar = tqdm(total=cfg.steps, initial=step, desc=f"train {cfg.method}", disable=rank != 0)
     t0, epoch = time.time(), 0

@@ -45,6 +45,9 @@ def test_resume_continues(tiny_run, tmp_path):
     ckpt = train(_cfg(steps=5), tmp_path, resume=True)
     _, meta = load_checkpoint(ckpt)
     assert meta["step"] == 5
+    log = [json.loads(line) for line in (tmp_path / "ours_log.jsonl").read_text().splitlines()]
+    resumed = [r for r in log if r.get("event") == "resume"]
+    assert len(resumed) == 1 and resumed[0]["step"] == 3  # the log says where it continued
 
 
 def test_nosym_method_trains(tmp_path):
