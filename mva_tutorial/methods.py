@@ -34,6 +34,8 @@ class TrainingLoss(nn.Module):
 
     Everything that has parameters runs inside this forward, so DistributedDataParallel can
     wrap it and synchronise every gradient. This one is ours: L_c, L_s, L_vol and L_vs.
+    L_c keeps every type's coordinates learning (``min_coord_weight = 1 / G``; see
+    :func:`~mva_tutorial.symmetry.coord_loss`); for ``ours_nosym`` (G = 1) that is equation 1.
     """
 
     def __init__(self, model: nn.Module):
@@ -52,7 +54,8 @@ class TrainingLoss(nn.Module):
         field = batch["distance_field"].repeat_interleave(k, dim=0)  # (B*K, 1, S, S, S)
         views = m.render(out["volume"], batch["K"], batch["novel_cam2world"])  # (B, V, 3, H, W)
         return {
-            "coord": coord_loss(coords, probs, target, mask, types=c.types),
+            "coord": coord_loss(coords, probs, target, mask, types=c.types,
+                                min_coord_weight=1.0 / len(c.types)),
             "spurious": spurious_loss(coords, probs, field, mask, n=c.n_cont, types=c.types),
             "vol": occupancy_loss(out["occupancy_logits"], batch["occupancy"]),
             "view": (views - batch["novel_rgb"]).abs().mean(),

@@ -186,8 +186,18 @@ def _pack(coords, probs, mask):
 
 
 def coord_loss(coords: torch.Tensor, probs: torch.Tensor, target: torch.Tensor,
-               mask: torch.Tensor, types: Sequence[str] = TYPES) -> torch.Tensor:
+               mask: torch.Tensor, types: Sequence[str] = TYPES,
+               min_coord_weight: float = 0.0) -> torch.Tensor:
     """L_c (equation 1): mean over foreground pixels of ``sum_g P^g min_{x in g(C^g)} ||x - t||``.
+
+    With ``min_coord_weight = w > 0`` the value and the gradient with respect to ``probs`` are
+    unchanged, but every type's coordinates are pulled towards the target with at least the
+    weight ``w``: the gradient with respect to ``C^g`` is ``max(P^g, w) * d/dC^g (distance)``
+    instead of ``P^g * ...``. Equation 1 scales a type's coordinate gradient by its probability,
+    so a type that the softmax has given up on early (P^g near 0) never learns its coordinates
+    and can never win the probability back: every pixel then collapses onto the type whose
+    coordinates are easiest (``rot_cont_z``; README "Results"). A floor of ``1 / G`` keeps all
+    G coordinate predictions learning; with ``G = 1`` (P = 1) it changes nothing.
 
     Args:
         coords: ``(B, G, 3, H, W)`` predicted centred canonical coordinates per type.
@@ -195,11 +205,15 @@ def coord_loss(coords: torch.Tensor, probs: torch.Tensor, target: torch.Tensor,
         target: ``(B, 3, H, W)`` true centred canonical coordinates (NOCS - 0.5).
         mask: ``(B, 1, H, W)`` foreground, bool or float; background pixels do not count.
         types: the G symmetry types, in the order of the G axis (default :data:`TYPES`).
+        min_coord_weight: the floor ``w`` in ``[0, 1]`` on each type's coordinate-gradient
+            weight (default 0: equation 1's gradient exactly).
 
     Returns:
         A scalar tensor; 0 when no pixel is foreground.
     """
     sizes = _check_loss_inputs(coords, probs, mask, types)
+    if not 0.0 <= float(min_coord_weight) <= 1.0:
+        raise ValueError(f"min_coord_weight must lie in [0, 1], got {min_coord_weight}")
     check_shape(target, "target", ("B", 3, "H", "W"), sizes)
     check_finite(target, "target")
     b, g = coords.shape[:2]
@@ -209,6 +223,10 @@ def coord_loss(coords: torch.Tensor, probs: torch.Tensor, target: torch.Tensor,
     per_type = [min_closure_distance(both[:, i].transpose(1, 2), t, sym)
                 for i, sym in enumerate(types)]  # G x (B, n)
     dist = torch.stack(per_type, dim=1)  # (B, G, n)
+    if min_coord_weight > 0:  # value P * d; gradients d (to P) and max(P, w) * d' (to C)
+        fixed = dist.detach()
+        w = p.detach().clamp_min(float(min_coord_weight))
+        return _foreground_mean((p * fixed + w * (dist - fixed)).sum(1), m)
     return _foreground_mean((p * dist).sum(1), m)
 
 

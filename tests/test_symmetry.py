@@ -145,6 +145,32 @@ def test_coord_loss_gradcheck():
     )
 
 
+
+def test_coord_loss_min_coord_weight_floors_only_the_coordinate_gradient():
+    coords, probs, target, mask = _loss_inputs(h=3, w=3)
+    grads = {}
+    for w in (0.0, 0.2):
+        c, p = coords.clone().requires_grad_(True), probs.clone().requires_grad_(True)
+        loss = coord_loss(c, p, target, mask, min_coord_weight=w)
+        loss.backward()
+        grads[w] = (float(loss), c.grad, p.grad)
+    value0, gc0, gp0 = grads[0.0]
+    value, gc, gp = grads[0.2]
+    assert math.isclose(value, value0, rel_tol=1e-12)  # the value is equation 1's
+    assert torch.allclose(gp, gp0)  # so is the gradient to the probabilities
+    # to the coordinates: max(P, w) / P times equation 1's (equation 1's is P * d')
+    scale = (probs.clamp_min(0.2) / probs)[:, :, None]  # (B, G, 1, H, W)
+    assert torch.allclose(gc, gc0 * scale)
+    assert not torch.allclose(gc, gc0)
+    # one type (P = 1): the floor 1 / G = 1 changes nothing
+    one = torch.ones_like(probs[:, :1])
+    c1, c2 = coords[:, :1].clone().requires_grad_(True), coords[:, :1].clone().requires_grad_(True)
+    coord_loss(c1, one, target, mask, types=("identity",)).backward()
+    coord_loss(c2, one, target, mask, types=("identity",), min_coord_weight=1.0).backward()
+    assert torch.equal(c1.grad, c2.grad)
+    with pytest.raises(ValueError, match="min_coord_weight"):
+        coord_loss(coords, probs, target, mask, min_coord_weight=1.5)
+
 def _sphere_field(s=16, radius=0.3, dtype=torch.float64):
     c = -0.5 + (torch.arange(s, dtype=dtype) + 0.5) / s
     x, y, z = torch.meshgrid(c, c, c, indexing="ij")
