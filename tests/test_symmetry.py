@@ -153,7 +153,7 @@ def test_coord_loss_min_coord_weight_floors_only_the_coordinate_gradient():
         c, p = coords.clone().requires_grad_(True), probs.clone().requires_grad_(True)
         loss = coord_loss(c, p, target, mask, min_coord_weight=w)
         loss.backward()
-        grads[w] = (float(loss), c.grad, p.grad)
+        grads[w] = (float(loss.detach()), c.grad, p.grad)
     value0, gc0, gp0 = grads[0.0]
     value, gc, gp = grads[0.2]
     assert math.isclose(value, value0, rel_tol=1e-12)  # the value is equation 1's
