@@ -1,4 +1,4 @@
-"""Looking inside a trained model: per-type probability maps and predicted coordinates.
+"""Looking inside a trained model: per-type probability maps, coordinates and their costs.
 
 The appendix figure of the paper shows, for input images, which symmetry type the coordinate
 network believes each pixel has; :func:`plot_type_maps` draws it with the coordinate of the
@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from ._validate import check_shape
+from .symmetry import coord_loss, spurious_loss
 
 
 @torch.no_grad()
@@ -60,6 +61,56 @@ def type_shares(model, items, n_views: int = 4) -> dict[str, dict[str, float]]:
     out["mean"] = {t: float(np.mean([out[c][t] for c in acc])) for t in types}
     return out
 
+
+
+@torch.no_grad()
+def type_costs(model, items, n_views: int = 4, n: int = 16) -> dict[str, dict[str, dict]]:
+    """What each type's own prediction would cost: L_c and L_s per type, by built symmetry.
+
+    For every type g the network predicts a coordinate C^g; this measures, over the foreground
+    pixels, ``coord`` = L_c of C^g alone (``min_{x in g(C^g)} ||x - t||``) and ``spurious`` =
+    L_s of C^g alone (``max_{x in g(C^g)} D(S, x)``), next to ``prob``, the mean ``P^g``. The
+    softmax is trained towards the type with the smallest ``coord + spurious``, so this shows
+    why it chose what it chose (README "Results": the circle trap).
+
+    Args:
+        model: a model with ``encoder`` and ``config.types`` (ours, ours_nosym).
+        items: dataset items with ``rgb (K, 3, H, W)``, ``mask (K, 1, H, W)``,
+            ``nocs (K, 3, H, W)``, ``distance_field (1, S, S, S)`` and ``symmetry`` (the built
+            symmetry, used here for grouping only); the first ``n_views`` views are used.
+        n: samples of the continuous rotation in L_s.
+
+    Returns:
+        ``{symmetry: {"coord": {type: value}, "spurious": {...}, "prob": {...}, "objects": N}}``,
+        each value the mean over the group's objects of the per-object foreground mean.
+    """
+    types = tuple(model.config.types)
+    acc: dict[str, list[torch.Tensor]] = {}
+    for item in items:
+        mask = item["mask"][:n_views]
+        if not mask.any():
+            continue
+        pred = predict_types(model, item["rgb"][:n_views], mask)
+        target = item["nocs"][:n_views].to(pred["coords"].dtype) - 0.5  # centred canonical
+        k = mask.shape[0]
+        field = item["distance_field"][None].expand(k, -1, -1, -1, -1)  # (K, 1, S, S, S)
+        one = torch.ones_like(pred["probs"][:, :1])  # (K, 1, H, W): this type alone
+        row = []
+        for g, t in enumerate(types):
+            c = pred["coords"][:, g:g + 1]  # (K, 1, 3, H, W)
+            row.append([float(coord_loss(c, one, target, mask, types=(t,))),
+                        float(spurious_loss(c, one, field, mask, n=n, types=(t,))),
+                        float(pred["probs"][:, g][mask[:, 0].bool()].mean())])
+        acc.setdefault(item["symmetry"], []).append(torch.tensor(row).T)  # (3, G)
+    if not acc:
+        raise ValueError("no foreground pixel in any item: nothing to measure")
+    out = {}
+    for sym, rows in acc.items():
+        mean = torch.stack(rows).mean(0)  # (3, G)
+        out[sym] = {name: dict(zip(types, mean[i].tolist()))
+                    for i, name in enumerate(("coord", "spurious", "prob"))}
+        out[sym]["objects"] = len(rows)
+    return out
 
 def plot_type_maps(model, item: dict, view: int = 0, size: float = 1.6):
     """Input image, P^g for every type, the predicted coordinate and the true NOCS of one view.

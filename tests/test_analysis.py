@@ -5,8 +5,14 @@ matplotlib.use("Agg")
 import pytest  # noqa: E402
 import torch  # noqa: E402
 
-from mva_tutorial.analysis import plot_type_maps, predict_types, type_shares  # noqa: E402
+from mva_tutorial.analysis import (  # noqa: E402
+    plot_type_maps,
+    predict_types,
+    type_costs,
+    type_shares,
+)
 from mva_tutorial.methods import build_model  # noqa: E402
+from mva_tutorial.symmetry import min_closure_distance  # noqa: E402
 
 
 def test_type_maps():
@@ -39,3 +45,28 @@ def test_type_shares_sum_to_one_per_category():
               "category": "chair"}]
     with pytest.raises(ValueError, match="no foreground"):
         type_shares(model, empty)
+
+
+def test_type_costs_match_the_per_type_losses():
+    model = build_model("ours", "tiny")
+    mask = torch.zeros(2, 1, 32, 32, dtype=torch.bool)
+    mask[:, :, 8:24, 10:20] = True
+    field = torch.rand(1, 8, 8, 8)
+    items = [{"rgb": torch.rand(2, 3, 32, 32), "mask": mask, "nocs": torch.rand(2, 3, 32, 32),
+              "distance_field": field, "symmetry": s} for s in ("reflect_y", "reflect_y", "rot4_z")]
+    costs = type_costs(model, items, n_views=2)
+    assert set(costs) == {"reflect_y", "rot4_z"} and costs["reflect_y"]["objects"] == 2
+    row = costs["rot4_z"]
+    assert list(row["coord"]) == list(model.config.types)
+    assert abs(sum(row["prob"].values()) - 1) < 1e-5
+    # coord of one type = the plain mean over the foreground of min_closure_distance
+    pred = predict_types(model, items[2]["rgb"], mask)
+    fg = mask[:, 0]
+    for g, t in enumerate(model.config.types):
+        c = pred["coords"][:, g].permute(0, 2, 3, 1)[fg]  # (n, 3)
+        tgt = items[2]["nocs"].permute(0, 2, 3, 1)[fg] - 0.5
+        expected = float(min_closure_distance(c, tgt, t).mean())
+        assert abs(row["coord"][t] - expected) < 1e-5, t
+        assert row["spurious"][t] >= 0
+    with pytest.raises(ValueError, match="no foreground"):
+        type_costs(model, [dict(items[0], mask=torch.zeros_like(mask))])
