@@ -62,7 +62,6 @@ def type_shares(model, items, n_views: int = 4) -> dict[str, dict[str, float]]:
     return out
 
 
-
 @torch.no_grad()
 def type_costs(model, items, n_views: int = 4, n: int = 16) -> dict[str, dict[str, dict]]:
     """What each type's own prediction would cost: L_c and L_s per type, by built symmetry.
@@ -111,6 +110,7 @@ def type_costs(model, items, n_views: int = 4, n: int = 16) -> dict[str, dict[st
                     for i, name in enumerate(("coord", "spurious", "prob"))}
         out[sym]["objects"] = len(rows)
     return out
+
 
 def plot_type_maps(model, item: dict, view: int = 0, size: float = 1.6):
     """Input image, P^g for every type, the predicted coordinate and the true NOCS of one view.

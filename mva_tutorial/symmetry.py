@@ -194,10 +194,10 @@ def coord_loss(coords: torch.Tensor, probs: torch.Tensor, target: torch.Tensor,
     unchanged, but every type's coordinates are pulled towards the target with at least the
     weight ``w``: the gradient with respect to ``C^g`` is ``max(P^g, w) * d/dC^g (distance)``
     instead of ``P^g * ...``. Equation 1 scales a type's coordinate gradient by its probability,
-    so a type that the softmax has given up on early (P^g near 0) never learns its coordinates
-    and can never win the probability back: every pixel then collapses onto the type whose
-    coordinates are easiest (``rot_cont_z``; README "Results"). A floor of ``1 / G`` keeps all
-    G coordinate predictions learning; with ``G = 1`` (P = 1) it changes nothing.
+    so a type that the softmax has given up on early (P^g near 0) stops learning its
+    coordinates and cannot win the probability back with better ones. A floor of ``1 / G``
+    keeps all G coordinate predictions learning (whether they then win is up to their
+    L_c + L_s: README "Results"); with ``G = 1`` (P = 1) it changes nothing.
 
     Args:
         coords: ``(B, G, 3, H, W)`` predicted centred canonical coordinates per type.
