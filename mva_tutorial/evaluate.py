@@ -286,8 +286,10 @@ def _train_all(methods: Sequence[str], folder: Path, run_config: str, device: st
 
     run = T.RUN_CONFIGS[run_config]
     for m in methods:
-        print(f"training {m} ({run_config}: {run['steps']} steps) into {folder}", flush=True)
+        print(f"training {m} ({run_config}: {run['pretrain_steps']} warm-up and {run['steps']} "
+              f"joint steps) into {folder}", flush=True)
         T.train(T.TrainConfig(method=m, config=run_config, steps=run["steps"],
+                              pretrain_steps=run["pretrain_steps"],
                               batch_size=run["batch_size"], lr=run["lr"],
                               val_every=run["val_every"], val_objects=run["val_objects"]),
                 folder, device)

@@ -29,6 +29,19 @@ def _view_loss(model: nn.Module, out: dict, batch: dict) -> torch.Tensor:
     return (views - batch["novel_rgb"]).abs().mean()
 
 
+def _symmetry_terms(config, coords: torch.Tensor, probs: torch.Tensor,
+                    batch: dict) -> dict[str, torch.Tensor]:
+    """L_c and L_s of f_theta's ``coords (B*K, G, 3, H, W)`` and ``probs (B*K, G, H, W)``."""
+    k = batch["rgb"].shape[1]
+    mask = batch["mask"].flatten(0, 1)  # (B*K, 1, H, W)
+    target = batch["nocs"].flatten(0, 1) - 0.5  # centred canonical coordinates
+    field = batch["distance_field"].repeat_interleave(k, dim=0)  # (B*K, 1, S, S, S)
+    return {"coord": coord_loss(coords, probs, target, mask, types=config.types,
+                                min_coord_weight=1.0 / len(config.types)),
+            "spurious": spurious_loss(coords, probs, field, mask, n=config.n_cont,
+                                      types=config.types)}
+
+
 class TrainingLoss(nn.Module):
     """Wraps a model so that one ``forward(batch)`` returns the loss terms of a training step.
 
@@ -46,20 +59,30 @@ class TrainingLoss(nn.Module):
         m = self.model
         c = m.config
         out = m(batch["rgb"], batch["mask"])
-        b, k = batch["rgb"].shape[:2]
-        coords = out["coords"].flatten(0, 1)  # (B*K, G, 3, H, W)
-        probs = out["probs"].flatten(0, 1)  # (B*K, G, H, W)
-        mask = batch["mask"].flatten(0, 1)  # (B*K, 1, H, W)
-        target = batch["nocs"].flatten(0, 1) - 0.5  # centred canonical coordinates
-        field = batch["distance_field"].repeat_interleave(k, dim=0)  # (B*K, 1, S, S, S)
         views = m.render(out["volume"], batch["K"], batch["novel_cam2world"])  # (B, V, 3, H, W)
         return {
-            "coord": coord_loss(coords, probs, target, mask, types=c.types,
-                                min_coord_weight=1.0 / len(c.types)),
-            "spurious": spurious_loss(coords, probs, field, mask, n=c.n_cont, types=c.types),
+            **_symmetry_terms(c, out["coords"].flatten(0, 1), out["probs"].flatten(0, 1), batch),
             "vol": occupancy_loss(out["occupancy_logits"], batch["occupancy"]),
             "view": (views - batch["novel_rgb"]).abs().mean(),
         }
+
+
+class CoordWarmup(nn.Module):
+    """The warm-up stage of ours: f_theta alone on its per-pixel terms L_c and L_s.
+
+    Holds only ``model.encoder`` (so DistributedDataParallel synchronises just f_theta) and
+    costs about a sixth of a joint step: no splat, no 3D UNet, no renderer. ``train`` runs
+    ``pretrain_steps`` of it before the joint steps (README "Training schedule").
+    """
+
+    def __init__(self, model: nn.Module):
+        super().__init__()
+        self.encoder, self.config = model.encoder, model.config
+
+    def forward(self, batch: dict) -> dict[str, torch.Tensor]:
+        rgb, mask = batch["rgb"].flatten(0, 1), batch["mask"].flatten(0, 1)
+        out = self.encoder(rgb, mask.to(rgb.dtype))
+        return _symmetry_terms(self.config, out["coords"], out["probs"], batch)
 
 
 class DnPLoss(TrainingLoss):
@@ -75,6 +98,22 @@ class DnPLoss(TrainingLoss):
             "vol": occupancy_loss(out["occupancy_logits"], batch["occupancy"]),
             "view": _view_loss(m, out, batch),
         }
+
+
+class DepthPoseWarmup(nn.Module):
+    """The warm-up stage of DnP: its depth and pose networks alone on ``depth`` and ``pose``."""
+
+    def __init__(self, model: nn.Module):
+        super().__init__()
+        self.depth_net, self.pose_net = model.depth_net, model.pose_net
+        self.distance = model.config.distance
+
+    def forward(self, batch: dict) -> dict[str, torch.Tensor]:
+        rgb, mask = batch["rgb"].flatten(0, 1), batch["mask"].flatten(0, 1)  # (B*K, ., H, W)
+        depth = self.depth_net(rgb, mask)["depth"]  # (B*K, 1, H, W)
+        pose = self.pose_net(rgb, mask)  # (B*K, 6)
+        return {"depth": depth_loss(depth, batch["depth"].flatten(0, 1), mask),
+                "pose": pose_loss(pose, batch["cam2world"].flatten(0, 1), self.distance)}
 
 
 class R2N2Loss(TrainingLoss):
@@ -96,6 +135,9 @@ class MethodSpec:
     weights: dict  # default weight of every loss term (the keys are the terms)
     fixed: dict = dataclasses.field(default_factory=dict)  # config fields set by the method
     description: str = ""
+    # the per-pixel networks alone on their own terms (a subset of ``weights``' keys), run
+    # before the joint steps; None: the method has no per-pixel supervision (3D-R2N2)
+    warmup_class: type | None = None
 
     def config_fields(self) -> set[str]:
         return {f.name for f in dataclasses.fields(self.config_class)}
@@ -105,12 +147,15 @@ _OURS_WEIGHTS = dict(coord=1.0, spurious=1.0, vol=1.0, view=1.0)
 
 METHODS: dict[str, MethodSpec] = {
     "ours": MethodSpec(MultiViewAggregator, ModelConfig, TrainingLoss, _OURS_WEIGHTS,
-                       dict(types=TYPES), "the paper's model, all five symmetry types"),
+                       dict(types=TYPES), "the paper's model, all five symmetry types",
+                       warmup_class=CoordWarmup),
     "ours_nosym": MethodSpec(MultiViewAggregator, ModelConfig, TrainingLoss, _OURS_WEIGHTS,
-                             dict(types=("identity",)), "ours, one coordinate per pixel"),
+                             dict(types=("identity",)), "ours, one coordinate per pixel",
+                             warmup_class=CoordWarmup),
     "dnp": MethodSpec(DepthPoseModel, DnPConfig, DnPLoss,
                       dict(depth=1.0, pose=1.0, vol=1.0, view=1.0),
-                      description="Depth and Pose baseline (supervised depth and camera)"),
+                      description="Depth and Pose baseline (supervised depth and camera)",
+                      warmup_class=DepthPoseWarmup),
     "r2n2": MethodSpec(R2N2Model, R2N2Config, R2N2Loss, dict(vol=1.0, view=1.0),
                        description="3D-R2N2 baseline (3D conv GRU over the views, in order)"),
 }
@@ -142,6 +187,12 @@ def build_model(method: str, size: str = "default", **overrides) -> nn.Module:
 def training_loss(method: str, model: nn.Module) -> nn.Module:
     """The module whose ``forward(batch)`` gives ``method``'s loss terms for ``model``."""
     return method_spec(method).loss_class(model)
+
+
+def warmup_loss(method: str, model: nn.Module) -> nn.Module | None:
+    """The warm-up module of ``method`` (its per-pixel networks on their own terms), or None."""
+    cls = method_spec(method).warmup_class
+    return None if cls is None else cls(model)
 
 
 def loss_weights(method: str, weights: dict | None = None) -> dict[str, float]:

@@ -21,6 +21,7 @@ DistributedDataParallel (gloo on CPU, nccl on GPU); rank 0 logs and saves.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import json
 import math
@@ -33,15 +34,17 @@ import torch
 import torch.distributed as dist
 
 from . import __version__, data
-from .methods import METHODS, build_model, loss_weights, method_spec, training_loss
+from .methods import METHODS, build_model, loss_weights, method_spec, training_loss, warmup_loss
 from .pretrained import save_checkpoint
 
+PRETRAIN_STEPS = 5000  # warm-up steps of the per-pixel networks at --config reduced
+
 RUN_CONFIGS = {
-    # name: dataset config, model size, steps, batch, validation cadence
-    "reduced": dict(dataset="small", model="default", steps=2000, batch_size=4, val_every=250,
-                    val_objects=65, lr=1e-3),
-    "tiny": dict(dataset="tiny", model="tiny", steps=20, batch_size=2, val_every=10,
-                 val_objects=8, lr=1e-3),
+    # name: dataset config, model size, warm-up and joint steps, batch, validation cadence
+    "reduced": dict(dataset="small", model="default", pretrain_steps=PRETRAIN_STEPS, steps=2000,
+                    batch_size=4, val_every=250, val_objects=65, lr=1e-3),
+    "tiny": dict(dataset="tiny", model="tiny", pretrain_steps=10, steps=20, batch_size=2,
+                 val_every=10, val_objects=8, lr=1e-3),
 }
 
 
@@ -49,7 +52,8 @@ RUN_CONFIGS = {
 class TrainConfig:
     method: str = "ours"
     config: str = "reduced"
-    steps: int = 2000
+    steps: int = 2000  # joint steps
+    pretrain_steps: int = 0  # warm-up steps of the per-pixel networks alone (before the joint)
     batch_size: int = 4
     n_views: int = 4  # views per object at validation
     train_views: tuple[int, int] = (1, 5)  # a random number of views per training step
@@ -99,6 +103,52 @@ def validate(model, dataset, device, n_objects: int, batch_size: int = 4) -> dic
     return {"val_iou": sum(ious) / len(ious), "val_l1x100": sum(l1s) / len(l1s)}
 
 
+def _cosine(steps: int):
+    """LambdaLR factor: cosine decay from 1 to 0.1 over ``steps``."""
+    return lambda s: 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(s, steps) / max(1, steps)))
+
+
+def _batches(dataset, cfg: TrainConfig, distributed: bool, world: int, rank: int, gen):
+    """Endless shuffled batches of ``dataset``, epoch after epoch (a DistributedSampler's
+    epoch is set, so every rank draws a different shard each epoch)."""
+    sampler = (torch.utils.data.DistributedSampler(dataset, world, rank, seed=cfg.seed)
+               if distributed else None)
+    loader = torch.utils.data.DataLoader(dataset, cfg.batch_size, shuffle=sampler is None,
+                                         sampler=sampler, drop_last=True, generator=gen)
+    epoch = 0
+    while True:
+        if sampler is not None:
+            sampler.set_epoch(epoch)
+        epoch += 1
+        yield from loader
+
+
+class _Stages(torch.nn.Module):
+    """The joint loss module and the warm-up module (sharing parameters) behind one forward."""
+
+    def __init__(self, joint: torch.nn.Module, warm: torch.nn.Module | None):
+        super().__init__()
+        self.joint, self.warm = joint, warm
+
+    def forward(self, batch: dict, warmup: bool = False) -> dict:
+        return self.warm(batch) if warmup else self.joint(batch)
+
+
+@torch.no_grad()
+def validate_warmup(warm, dataset, device, n_objects: int, batch_size: int = 4) -> dict:
+    """Mean of the warm-up terms (e.g. L_c, L_s) over the first ``n_objects`` of ``dataset``."""
+    warm.eval()
+    sums: dict[str, float] = {}
+    idx = list(range(min(n_objects, len(dataset))))
+    for s in range(0, len(idx), batch_size):
+        chunk = idx[s:s + batch_size]
+        batch = _to(torch.utils.data.default_collate([dataset[i] for i in chunk]), device)
+        for name, value in warm(batch).items():
+            sums[name] = sums.get(name, 0.0) + float(value) * len(chunk)
+    warm.train()
+    return {f"val_{name}": value / len(idx) for name, value in sums.items()}
+
+
 def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume: bool = False,
           dump_params: bool = False) -> Path:
     """Train ``cfg.method``; returns the path of the saved checkpoint (on every rank)."""
@@ -133,17 +183,18 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
     train_set = data.MVADataset("train", hi, cfg.n_novel, config=run["dataset"],
                                 views="random")  # all candidate views, in random order
     val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=run["dataset"])
-    sampler = (torch.utils.data.DistributedSampler(train_set, world, rank, seed=cfg.seed)
-               if world > 1 else None)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    loader = torch.utils.data.DataLoader(train_set, cfg.batch_size, shuffle=sampler is None,
-                                         sampler=sampler, drop_last=True, generator=gen)
+    gen = torch.Generator().manual_seed(cfg.seed)  # the shuffling of both stages' batches
 
     torch.manual_seed(cfg.seed)  # identical initial weights on every rank
     model = build_model(cfg.method, run["model"], **model_kw).to(dev)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.LambdaLR(  # cosine decay to 10 %
-        opt, lambda s: 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / cfg.steps)))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, _cosine(cfg.steps))
+    warm = warmup_loss(cfg.method, model) if cfg.pretrain_steps > 0 else None
+    n_warm = cfg.pretrain_steps if warm is not None else 0  # 3D-R2N2 has no warm-up stage
+    if warm is not None:  # its own optimiser and cosine schedule, over f_theta (DnP: its nets)
+        warm_opt = torch.optim.Adam(warm.parameters(), lr=cfg.lr)
+        warm_sched = torch.optim.lr_scheduler.LambdaLR(warm_opt, _cosine(n_warm))
+    total = n_warm + cfg.steps
     step = 0
     last = out / f"{cfg.method}_last.pt"
     log_path = out / f"{cfg.method}_log.jsonl"
@@ -152,63 +203,95 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])
+        if warm is not None and "warm_optimizer" in state:
+            warm_opt.load_state_dict(state["warm_optimizer"])
+            warm_sched.load_state_dict(state["warm_scheduler"])
         step = int(state["step"])
     elif rank == 0 and log_path.exists():
         log_path.unlink()
-    net = training_loss(cfg.method, model)
+    # one module for both stages, so that one DistributedDataParallel reducer serves both
+    # (the warm-up leaves the 3D parameters unused, hence find_unused_parameters)
+    stages = _Stages(training_loss(cfg.method, model), warm)
     if world > 1:
-        net = torch.nn.parallel.DistributedDataParallel(net)
+        stages = torch.nn.parallel.DistributedDataParallel(
+            stages, find_unused_parameters=warm is not None)
 
     def log(record: dict) -> None:
         if rank == 0:
             with open(log_path, "a") as f:
                 f.write(json.dumps(record) + "\n")
 
+    def save_last() -> None:
+        state = {"model": model.state_dict(), "optimizer": opt.state_dict(),
+                 "scheduler": sched.state_dict(), "step": step}
+        if warm is not None:
+            state.update(warm_optimizer=warm_opt.state_dict(),
+                         warm_scheduler=warm_sched.state_dict())
+        torch.save(state, last)
+
     if rank == 0:  # a resumed run says so: its log may repeat the steps after the checkpoint
         log({"event": "start" if step == 0 else "resume", "step": step,
              "config": dataclasses.asdict(cfg), "version": __version__,
-             "world_size": world, "device": device, "threads": torch.get_num_threads()})
-    bar = tqdm(total=cfg.steps, initial=step, desc=f"train {cfg.method}", disable=rank != 0)
-    t0, epoch = time.time(), 0
+             "world_size": world, "device": device, "threads": torch.get_num_threads(),
+             "warmup_steps": n_warm})
+    bar = tqdm(total=total, initial=step, desc=f"train {cfg.method}", disable=rank != 0)
+    t0 = time.time()
+    stage_t0, stage_step0 = t0, step
+    warm_set = copy.copy(train_set)  # the same objects, without the novel views
+    warm_set.n_novel = 0
+    warm_batches = _batches(warm_set, cfg, world > 1, world, rank, gen)
+    joint_batches = _batches(train_set, cfg, world > 1, world, rank, gen)
     view_rng = torch.Generator().manual_seed(cfg.seed + 1)  # the same on every rank
     model.train()
-    while step < cfg.steps:
-        if sampler is not None:
-            sampler.set_epoch(epoch)
-        epoch += 1
-        for batch in loader:
-            if step >= cfg.steps:
-                break
+    while step < total:
+        warming = step < n_warm
+        if warming:
+            batch = _to(_first_views(next(warm_batches), cfg.n_views), dev)
+            terms, o, sc = stages(batch, warmup=True), warm_opt, warm_sched
+        else:
+            if step == n_warm and step > stage_step0:  # the warm-up just ended
+                stage_t0, stage_step0 = time.time(), step
             k = int(torch.randint(lo, hi + 1, (1,), generator=view_rng))
-            batch = _to(_first_views(batch, k), dev)
-            terms = net(batch)
-            loss = sum(cfg.weights[k] * v for k, v in terms.items())
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"non-finite loss at step {step}: "
-                                         f"{ {k: float(v) for k, v in terms.items()} }")
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-            opt.step()
-            sched.step()
-            step += 1
-            bar.update(1)
-            if step % 10 == 0 or step == cfg.steps:
-                rec = {"step": step, "loss": float(loss.detach()), "lr": sched.get_last_lr()[0],
-                       "sec_per_step": (time.time() - t0) / max(1, step), **{
-                           k: float(v.detach()) for k, v in terms.items()}}
-                bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
-                log(rec)
-            if step % cfg.val_every == 0 or step == cfg.steps:
-                if rank == 0:
-                    v = validate(model, val_set, dev, cfg.val_objects)
-                    log({"step": step, **v})
-                    bar.write(f"step {step}: val IoU {v['val_iou']:.3f}  "
-                              f"L1x100 {v['val_l1x100']:.2f}")
-                    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(),
-                                "scheduler": sched.state_dict(), "step": step}, last)
-                if world > 1:
-                    dist.barrier()
+            batch = _to(_first_views(next(joint_batches), k), dev)
+            terms, o, sc = stages(batch), opt, sched
+        loss = sum(cfg.weights[name] * v for name, v in terms.items())
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"non-finite loss at step {step}: "
+                                     f"{ {n: float(v) for n, v in terms.items()} }")
+        o.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+        o.step()
+        sc.step()
+        step += 1
+        bar.update(1)
+        if step % 10 == 0 or step == total:
+            rec = {"step": step, "stage": "warmup" if warming else "joint",
+                   "loss": float(loss.detach()), "lr": sc.get_last_lr()[0],
+                   "sec_per_step": (time.time() - stage_t0) / max(1, step - stage_step0),
+                   **{n: float(v.detach()) for n, v in terms.items()}}
+            bar.set_postfix(stage=rec["stage"], loss=f"{rec['loss']:.3f}")
+            log(rec)
+        if warming and (step % (4 * cfg.val_every) == 0 or step == n_warm):
+            if rank == 0:
+                v = validate_warmup(warm, val_set, dev, cfg.val_objects)
+                log({"step": step, **v})
+                bar.write(f"warm-up step {step}: " +
+                          "  ".join(f"{n} {x:.4f}" for n, x in v.items()))
+                save_last()
+                if step == n_warm:
+                    log({"event": "warmup_done", "step": step, "seconds": time.time() - t0})
+            if world > 1:
+                dist.barrier()
+        elif not warming and ((step - n_warm) % cfg.val_every == 0 or step == total):
+            if rank == 0:
+                v = validate(model, val_set, dev, cfg.val_objects)
+                log({"step": step, **v})
+                bar.write(f"step {step}: val IoU {v['val_iou']:.3f}  "
+                          f"L1x100 {v['val_l1x100']:.2f}")
+                save_last()
+            if world > 1:
+                dist.barrier()
     bar.close()
     if dump_params:  # the trained parameters of every rank (the DDP test compares them)
         torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()},
@@ -235,7 +318,10 @@ def main(argv=None) -> int:
     p.add_argument("--method", default="ours", choices=sorted(METHODS))
     p.add_argument("--config", default="reduced", choices=sorted(RUN_CONFIGS))
     p.add_argument("--out", default="runs", help="output folder")
-    p.add_argument("--steps", type=int, default=None, help="default: the config's")
+    p.add_argument("--steps", type=int, default=None, help="joint steps (default: the config's)")
+    p.add_argument("--pretrain-steps", type=int, default=None,
+                   help="warm-up steps of the per-pixel networks alone, before the joint steps "
+                        "(default: the config's; 0 for none)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--resume", action="store_true", help="continue from <out>/<method>_last.pt")
     p.add_argument("--seed", type=int, default=0)
@@ -246,6 +332,8 @@ def main(argv=None) -> int:
     run = RUN_CONFIGS[args.config]
     cfg = TrainConfig(method=args.method, config=args.config,
                       steps=args.steps if args.steps is not None else run["steps"],
+                      pretrain_steps=(args.pretrain_steps if args.pretrain_steps is not None
+                                      else run["pretrain_steps"]),
                       batch_size=run["batch_size"], lr=run["lr"], val_every=run["val_every"],
                       val_objects=run["val_objects"], seed=args.seed,
                       detach_coords=not args.no_detach)

@@ -13,7 +13,14 @@ import torch
 
 from mva_tutorial import camera as C
 from mva_tutorial import pretrained
-from mva_tutorial.methods import METHODS, build_model, loss_weights, model_config, training_loss
+from mva_tutorial.methods import (
+    METHODS,
+    build_model,
+    loss_weights,
+    model_config,
+    training_loss,
+    warmup_loss,
+)
 from mva_tutorial.models.dnp import (
     DepthPoseModel,
     DnPConfig,
@@ -296,6 +303,37 @@ def test_gradient_reaches_all_parameters(method):
     missing = [n for n, p in model.named_parameters()
                if p.grad is None or not p.grad.abs().sum() > 0]
     assert not missing, missing
+
+
+@pytest.mark.parametrize("name", ["ours", "ours_nosym", "dnp", "r2n2"])
+def test_warmup_trains_the_per_pixel_networks_on_their_own_terms(name):
+    """The warm-up stage: the per-pixel terms of the joint loss, from the per-pixel networks
+    alone (the same values as in the joint loss), and gradients reach nothing else."""
+    torch.manual_seed(0)
+    model = build_model(name, "tiny")
+    warm = warmup_loss(name, model)
+    if name == "r2n2":  # no per-pixel supervision, no warm-up
+        assert warm is None
+        return
+    batch = _batch(size=32, r=16)
+    g = torch.Generator().manual_seed(1)
+    batch["nocs"] = torch.rand(2, 3, 3, 32, 32, generator=g)
+    batch["distance_field"] = torch.rand(2, 1, 16, 16, 16, generator=g)
+    terms = warm(batch)
+    per_pixel = {"coord", "spurious"} if name.startswith("ours") else {"depth", "pose"}
+    assert set(terms) == per_pixel
+    joint = training_loss(name, model)(batch)
+    for k in per_pixel:
+        assert torch.allclose(terms[k], joint[k], atol=1e-6), k
+    model.zero_grad(set_to_none=True)
+    sum(terms.values()).backward()
+    reached = {n for n, p in model.named_parameters()
+               if p.grad is not None and p.grad.abs().sum() > 0}
+    nets = ("encoder.",) if name.startswith("ours") else ("depth_net.", "pose_net.")
+    unused = ("feat_head", "prob_head") if name == "ours_nosym" else ("feat_head",)  # P = 1
+    expected = {n for n, _ in model.named_parameters()
+                if n.startswith(nets) and not any(u in n for u in unused)}
+    assert reached == expected
 
 
 def test_registry_and_weights():

@@ -117,3 +117,47 @@ def test_ddp_two_gloo_processes_agree(tmp_path):
         moved |= not torch.equal(p0[k].float(), init[k].float())
     assert moved, "parameters did not change during training"
     assert (tmp_path / "ours.pt").exists()
+
+
+def _log(folder, method="ours"):
+    return [json.loads(line) for line in (folder / f"{method}_log.jsonl").read_text().splitlines()]
+
+
+def test_warmup_trains_only_the_per_pixel_network(tmp_path):
+    """pretrain_steps of f_theta alone: the 3D UNet, occupancy head and renderer stay at their
+    initial values, f_theta's coordinate heads move, and the log says which stage ran."""
+    ckpt = train(_cfg(pretrain_steps=3, steps=0, val_every=1), tmp_path)
+    model, meta = load_checkpoint(ckpt)
+    torch.manual_seed(0)  # train's seed: the same initial weights
+    init = dict(build_model("ours", "tiny").named_parameters())
+    for k, v in model.named_parameters():
+        same = torch.equal(v.detach().float(), init[k].detach().half().float())
+        if k.startswith("encoder.") and "feat_head" not in k:
+            assert not same, f"f_theta's {k} did not move during the warm-up"
+        elif not k.startswith("encoder."):
+            assert same, f"{k} moved, but the warm-up trains f_theta only"
+    assert meta["step"] == 3
+    log = _log(tmp_path)
+    assert log[0]["warmup_steps"] == 3
+    val = [r for r in log if "val_coord" in r]
+    assert val and val[-1]["step"] == 3 and set(val[-1]) == {"step", "val_coord", "val_spurious"}
+    assert any(r.get("event") == "warmup_done" for r in log)
+    assert not any("val_iou" in r for r in log)  # no joint step ran
+
+
+def test_warmup_then_joint_and_resume_across_stages(tmp_path):
+    train(_cfg(pretrain_steps=2, steps=1, val_every=1), tmp_path)  # saves _last at step 2 and 3
+    ckpt = train(_cfg(pretrain_steps=2, steps=3, val_every=1), tmp_path, resume=True)
+    _, meta = load_checkpoint(ckpt)
+    assert meta["step"] == 5
+    log = _log(tmp_path)
+    assert [r["step"] for r in log if r.get("event") == "resume"] == [3]
+    assert [r["step"] for r in log if "val_iou" in r] == [3, 4, 5]
+    last = torch.load(tmp_path / "ours_last.pt", weights_only=True)
+    assert {"warm_optimizer", "warm_scheduler"} <= set(last)
+
+
+def test_r2n2_has_no_warmup(tmp_path):
+    train(_cfg(method="r2n2", pretrain_steps=5, steps=1, val_every=1), tmp_path)
+    log = _log(tmp_path, "r2n2")
+    assert log[0]["warmup_steps"] == 0 and not any("val_coord" in r for r in log)
