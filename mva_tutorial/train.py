@@ -9,6 +9,12 @@ and schedule (``--method dnp``, ``--method r2n2`` for the baselines). Coordinate
 probabilities (DnP: its points) are detached before the splat by default (the paper's
 decoupling; ``--no-detach`` switches it off).
 
+Two stages: ``--pretrain-steps`` warm-up steps of the per-pixel networks alone on their own
+terms (ours: f_theta on L_c + L_s; DnP: depth and pose; 3D-R2N2 has none), with their own Adam
+and cosine decay, then ``--steps`` joint steps of everything. Log records carry their
+``stage``; the warm-up is validated on the same terms (``val_coord``, ...), the joint stage on
+IoU and L1. A checkpoint's ``step`` counts both stages.
+
 Writes into ``--out``: ``<method>.pt`` (the shippable checkpoint: float16 weights, config,
 step, package version, dataset manifest hash, the validation-chosen threshold),
 ``<method>_last.pt`` (float32 weights and optimiser, for ``--resume``) and
