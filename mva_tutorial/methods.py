@@ -72,7 +72,7 @@ class CoordWarmup(nn.Module):
 
     Holds only ``model.encoder`` (so DistributedDataParallel synchronises just f_theta) and
     costs about a sixth of a joint step: no splat, no 3D UNet, no renderer. ``train`` runs
-    ``pretrain_steps`` of it before the joint steps (README "Training schedule").
+    ``pretrain_steps`` of it before the joint steps (README "Training").
     """
 
     def __init__(self, model: nn.Module):

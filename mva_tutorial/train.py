@@ -114,11 +114,11 @@ def _cosine(steps: int):
     return lambda s: 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(s, steps) / max(1, steps)))
 
 
-def _batches(dataset, cfg: TrainConfig, distributed: bool, world: int, rank: int, gen):
+def _batches(dataset, cfg: TrainConfig, world: int, rank: int, gen):
     """Endless shuffled batches of ``dataset``, epoch after epoch (a DistributedSampler's
     epoch is set, so every rank draws a different shard each epoch)."""
     sampler = (torch.utils.data.DistributedSampler(dataset, world, rank, seed=cfg.seed)
-               if distributed else None)
+               if world > 1 else None)
     loader = torch.utils.data.DataLoader(dataset, cfg.batch_size, shuffle=sampler is None,
                                          sampler=sampler, drop_last=True, generator=gen)
     epoch = 0
@@ -161,6 +161,9 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
     from tqdm.auto import tqdm
 
     spec = method_spec(cfg.method)  # ValueError for an unknown method
+    if cfg.steps < 0 or cfg.pretrain_steps < 0:
+        raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
+                         f"{cfg.pretrain_steps}")
     cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
     model_kw = {}
     if "detach_coords" in spec.config_fields():
@@ -245,8 +248,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
     stage_t0, stage_step0 = t0, step
     warm_set = copy.copy(train_set)  # the same objects, without the novel views
     warm_set.n_novel = 0
-    warm_batches = _batches(warm_set, cfg, world > 1, world, rank, gen)
-    joint_batches = _batches(train_set, cfg, world > 1, world, rank, gen)
+    warm_batches = _batches(warm_set, cfg, world, rank, gen)
+    joint_batches = _batches(train_set, cfg, world, rank, gen)
     view_rng = torch.Generator().manual_seed(cfg.seed + 1)  # the same on every rank
     model.train()
     while step < total:

@@ -94,9 +94,11 @@ def test_save_is_atomic_and_half(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
-def test_unknown_method():
+def test_unknown_method_and_negative_steps():
     with pytest.raises(ValueError, match="unknown method"):
         train(_cfg(method="nerf"), "/tmp/never")
+    with pytest.raises(ValueError, match="pretrain_steps must be >= 0"):
+        train(_cfg(pretrain_steps=-1), "/tmp/never")
 
 
 @pytest.mark.slow
