@@ -81,7 +81,7 @@ class CoordWarmup(nn.Module):
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         rgb, mask = batch["rgb"].flatten(0, 1), batch["mask"].flatten(0, 1)
-        out = self.encoder(rgb, mask.to(rgb.dtype))
+        out = self.encoder(rgb, mask)  # bool or float mask, as UNet2D takes it
         return _symmetry_terms(self.config, out["coords"], out["probs"], batch)
 
 

@@ -246,8 +246,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
     bar = tqdm(total=total, initial=step, desc=f"train {cfg.method}", disable=rank != 0)
     t0 = time.time()
     stage_t0, stage_step0 = t0, step
-    warm_set = copy.copy(train_set)  # the same objects, without the novel views
-    warm_set.n_novel = 0
+    warm_set, warm_val = copy.copy(train_set), copy.copy(val_set)  # no novel views needed
+    warm_set.n_novel = warm_val.n_novel = 0
     warm_batches = _batches(warm_set, cfg, world, rank, gen)
     joint_batches = _batches(train_set, cfg, world, rank, gen)
     view_rng = torch.Generator().manual_seed(cfg.seed + 1)  # the same on every rank
@@ -283,7 +283,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
             log(rec)
         if warming and (step % (4 * cfg.val_every) == 0 or step == n_warm):
             if rank == 0:
-                v = validate_warmup(warm, val_set, dev, cfg.val_objects)
+                v = validate_warmup(warm, warm_val, dev, cfg.val_objects)
                 log({"step": step, **v})
                 bar.write(f"warm-up step {step}: " +
                           "  ".join(f"{n} {x:.4f}" for n, x in v.items()))
