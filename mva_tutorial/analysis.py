@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from ._validate import check_shape
-from .symmetry import coord_loss, spurious_loss
+from .symmetry import coord_loss, nearest_in_closure, spurious_loss
 
 
 @torch.no_grad()
@@ -109,6 +109,50 @@ def type_costs(model, items, n_views: int = 4, n: int = 16) -> dict[str, dict[st
         out[sym] = {name: dict(zip(types, mean[i].tolist()))
                     for i, name in enumerate(("coord", "spurious", "prob"))}
         out[sym]["objects"] = len(rows)
+    return out
+
+
+@torch.no_grad()
+def axis_errors(model, items, sym: str, n_views: int = 4) -> dict[str, dict[str, list]]:
+    """Which axis a type's coordinates get wrong: per category, mean ``|error|`` per axis.
+
+    Each foreground pixel's coordinate of type ``sym`` is replaced by the point of its closure
+    nearest to the truth (what L_c measures), and the absolute error of x, y and z is averaged.
+    Beside it, ``zero`` is the error of predicting 0 on every axis (the mean ``|x|, |y|, |z|``
+    of the truth): an axis whose error is close to ``zero`` is one the network does not know
+    the sign of, e.g. the front-back axis x of a car seen from an angle where both ends look
+    alike (README "Results": the circle trap).
+
+    Args:
+        model: a model with ``encoder`` and ``config.types`` (ours, ours_nosym).
+        items: dataset items with ``rgb``, ``mask``, ``nocs`` and ``category``.
+        sym: one of ``model.config.types``.
+
+    Returns:
+        ``{category: {"error": [ex, ey, ez], "zero": [|x|, |y|, |z|], "objects": N}}``, each the
+        mean over the category's objects of the per-object foreground mean.
+    """
+    types = tuple(model.config.types)
+    if sym not in types:
+        raise ValueError(f"sym must be one of the model's types {types}, got {sym!r}")
+    g = types.index(sym)
+    acc: dict[str, list[torch.Tensor]] = {}
+    for item in items:
+        mask = item["mask"][:n_views]
+        fg = mask[:, 0].bool()
+        if not fg.any():
+            continue
+        pred = predict_types(model, item["rgb"][:n_views], mask)["coords"][:, g]  # (K, 3, H, W)
+        target = item["nocs"][:n_views].to(pred.dtype) - 0.5
+        p, t = pred.permute(0, 2, 3, 1)[fg], target.permute(0, 2, 3, 1)[fg]  # (n, 3)
+        err = (nearest_in_closure(p, t, sym) - t).abs().mean(0)
+        acc.setdefault(item["category"], []).append(torch.stack([err, t.abs().mean(0)]))
+    if not acc:
+        raise ValueError("no foreground pixel in any item: nothing to measure")
+    out = {}
+    for cat, rows in acc.items():
+        mean = torch.stack(rows).mean(0)  # (2, 3)
+        out[cat] = {"error": mean[0].tolist(), "zero": mean[1].tolist(), "objects": len(rows)}
     return out
 
 

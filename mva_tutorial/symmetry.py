@@ -124,6 +124,32 @@ def min_closure_distance(pred: torch.Tensor, target: torch.Tensor, sym: str) -> 
     return _safe_sqrt((diff * diff).sum(-1)).amin(-1)
 
 
+def nearest_in_closure(pred: torch.Tensor, target: torch.Tensor, sym: str) -> torch.Tensor:
+    """The point of g(pred) nearest to ``target``: ``(..., 3), (..., 3) -> (..., 3)``.
+
+    Its distance to ``target`` is :func:`min_closure_distance`. For ``rot_cont_z`` it is
+    ``pred`` rotated about z to the target's azimuth (``pred`` itself where the target lies on
+    the z axis). Not meant for gradients (the choice of the closure point is discrete).
+    """
+    _check_type(sym)
+    check_shape(pred, "pred", ("...", 3))
+    if pred.shape != target.shape:
+        raise ValueError(f"pred and target must have the same shape, got {tuple(pred.shape)} "
+                         f"and {tuple(target.shape)}")
+    check_floating(pred, "pred")
+    target = target.to(pred.dtype)
+    if sym == "rot_cont_z":
+        r_pred = torch.sqrt(pred[..., 0] ** 2 + pred[..., 1] ** 2)
+        r_tgt = torch.sqrt(target[..., 0] ** 2 + target[..., 1] ** 2)
+        scale = r_pred / r_tgt.clamp_min(torch.finfo(pred.dtype).tiny)
+        xy = torch.where((r_tgt > 0)[..., None], target[..., :2] * scale[..., None],
+                         pred[..., :2])
+        return torch.cat([xy, pred[..., 2:]], dim=-1)
+    points = closure(pred, sym)  # (..., M, 3)
+    best = ((points - target[..., None, :]) ** 2).sum(-1).argmin(-1)  # (...)
+    return torch.gather(points, -2, best[..., None, None].expand(*best.shape, 1, 3))[..., 0, :]
+
+
 def _check_loss_inputs(coords, probs, mask, types):
     for t in types:
         _check_type(t)

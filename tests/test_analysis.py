@@ -6,6 +6,7 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 
 from mva_tutorial.analysis import (  # noqa: E402
+    axis_errors,
     plot_type_maps,
     predict_types,
     type_costs,
@@ -70,3 +71,26 @@ def test_type_costs_match_the_per_type_losses():
         assert row["spurious"][t] >= 0
     with pytest.raises(ValueError, match="no foreground"):
         type_costs(model, [dict(items[0], mask=torch.zeros_like(mask))])
+
+
+def test_axis_errors_fold_the_closure_and_compare_with_zero():
+    model = build_model("ours", "tiny")
+    mask = torch.zeros(2, 1, 32, 32, dtype=torch.bool)
+    mask[:, :, 8:24, 10:20] = True
+    items = [{"rgb": torch.rand(2, 3, 32, 32), "mask": mask, "nocs": torch.rand(2, 3, 32, 32),
+              "category": c} for c in ("car", "car", "lamp")]
+    out = axis_errors(model, items, "reflect_y", n_views=2)
+    assert set(out) == {"car", "lamp"} and out["car"]["objects"] == 2
+    # the per-axis errors, folded over the closure, reproduce L_c's min distance bounds
+    pred = predict_types(model, items[2]["rgb"], mask)["coords"][:, 1]  # reflect_y is type 1
+    fg = mask[:, 0]
+    c, t = pred.permute(0, 2, 3, 1)[fg], items[2]["nocs"].permute(0, 2, 3, 1)[fg] - 0.5
+    assert out["lamp"]["zero"] == pytest.approx(t.abs().mean(0).tolist(), abs=1e-6)
+    folded_x = (c - t).abs()[:, 0]  # reflect_y leaves x alone
+    assert out["lamp"]["error"][0] == pytest.approx(float(folded_x.mean()), abs=1e-6)
+    # the y error is never worse than without the fold
+    assert out["lamp"]["error"][1] <= float((c - t)[:, 1].abs().mean()) + 1e-6
+    with pytest.raises(ValueError, match="sym"):
+        axis_errors(model, items, "rot3_z")
+    with pytest.raises(ValueError, match="no foreground"):
+        axis_errors(model, [dict(items[0], mask=torch.zeros_like(mask))], "identity")

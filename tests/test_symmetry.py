@@ -12,6 +12,7 @@ from mva_tutorial.symmetry import (
     foreground_index,
     gather_pixels,
     min_closure_distance,
+    nearest_in_closure,
     spurious_loss,
     symmetry_matrices,
 )
@@ -74,6 +75,24 @@ def test_min_distance_matches_brute_force(sym):
     p, t = torch.rand(2, 100, 3, dtype=torch.float64) - 0.5
     brute = (closure(p, sym) - t[:, None]).norm(dim=-1).amin(-1)
     assert torch.allclose(min_closure_distance(p, t, sym), brute)
+
+
+@pytest.mark.parametrize("sym", TYPES)
+def test_nearest_in_closure_is_on_the_orbit_at_the_min_distance(sym):
+    p, t = torch.rand(2, 100, 3, dtype=torch.float64) - 0.5
+    near = nearest_in_closure(p, t, sym)
+    assert torch.allclose((near - t).norm(dim=-1), min_closure_distance(p, t, sym))
+    # it is an image of p: same height, same radius (and for the finite types in the closure)
+    assert torch.allclose(near[:, 2], p[:, 2])
+    assert torch.allclose(near[:, :2].norm(dim=-1), p[:, :2].norm(dim=-1))
+    if sym != "rot_cont_z":
+        assert ((closure(p, sym) - near[:, None]).norm(dim=-1).amin(-1) < 1e-12).all()
+    on_axis = torch.tensor([[0.0, 0.0, 0.2]], dtype=torch.float64)  # every image equally near
+    near = nearest_in_closure(p[:1], on_axis, sym)
+    assert torch.isfinite(near).all()
+    assert torch.allclose((near - on_axis).norm(dim=-1), min_closure_distance(p[:1], on_axis, sym))
+    with pytest.raises(ValueError, match="same shape"):
+        nearest_in_closure(p, t[:3], sym)
 
 
 def test_continuous_distance_agrees_with_dense_sampling():
