@@ -1,0 +1,25 @@
+"""Per-axis coordinate errors of the shipped models on the validation split (README "Results").
+
+    python docs/experiments/axis_errors.py > docs/experiments/axis_errors_val.txt
+
+``analysis.axis_errors`` over all 65 validation objects (4 views), grouped by category: for
+each type, the mean |error| of x, y and z after folding over the type's closure, beside the
+error of predicting 0 on that axis.
+"""
+
+import numpy as np
+import torch
+
+import mva_tutorial
+from mva_tutorial import data
+from mva_tutorial.analysis import axis_errors
+
+torch.set_num_threads(2)
+val = data.MVADataset("val", 4, 0, config="small")
+items = [val[i] for i in range(len(val))]
+for name, types in (("ours", ("reflect_y", "rot2_z", "identity")), ("ours_nosym", ("identity",))):
+    model = mva_tutorial.load_pretrained(name).float()
+    for t in types:
+        print(f"{name}, type {t}: |error| of x y z (closure folded) | error of predicting 0")
+        for c, r in axis_errors(model, items, t).items():
+            print(f"  {c:8s} {np.round(r['error'], 3)} | {np.round(r['zero'], 3)}")
