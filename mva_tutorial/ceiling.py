@@ -32,7 +32,7 @@ from pathlib import Path
 import torch
 
 from .evaluate import iou
-from .experiments import Refiner
+from .experiments import Refiner, ground_truth_volumes
 from .models import occupancy_loss
 from .splat import aggregate, lift
 
@@ -47,20 +47,22 @@ def _stack(v_bar: torch.Tensor, w_bar: torch.Tensor) -> torch.Tensor:
 def _check_items(items: Sequence[Mapping]) -> None:
     if len(items) == 0:
         raise ValueError("items is empty; pass MVADataset items")
-    missing = {"rgb", "mask", "nocs", "occupancy"} - set(items[0])
+    missing = {"rgb", "mask", "nocs", "occupancy", "symmetry"} - set(items[0])
     if missing:
         raise ValueError(f"items lack {sorted(missing)}; pass MVADataset items")
 
 
 def noisy_ground_truth_volumes(items: Sequence[Mapping], noise: float = 0.0, n_views: int = 4,
-                               seed: int = 0, n_cont: int = 16) -> dict[str, torch.Tensor]:
+                               seed: int = 0) -> dict[str, torch.Tensor]:
     """Ground-truth lifting (NOCS coordinates, RGB features) with coordinate noise.
 
     Args:
         items: dataset items with ``rgb (K, 3, H, W)``, ``mask (K, 1, H, W)``,
-            ``nocs (K, 3, H, W)`` and ``occupancy (R, R, R)``; the first ``n_views`` are used.
+            ``nocs (K, 3, H, W)``, ``occupancy (R, R, R)`` and ``symmetry``; the first
+            ``n_views`` views are used.
         noise: standard deviation of the Gaussian noise added to each coordinate component
-            (the result is clamped to the unit cube); 0 gives notebook 05's lifting exactly.
+            (the result is clamped to the unit cube); 0 gives notebook 05's lifting exactly
+            (:func:`~mva_tutorial.experiments.ground_truth_volumes`, which lifts the noisy NOCS).
         seed: seed of the noise.
 
     Returns:
@@ -71,21 +73,16 @@ def noisy_ground_truth_volumes(items: Sequence[Mapping], noise: float = 0.0, n_v
     if not math.isfinite(noise) or noise < 0:
         raise ValueError(f"noise must be a finite standard deviation >= 0, got {noise}")
     g = torch.Generator().manual_seed(seed)
-    xs, occ, err_sum, err_n = [], [], 0.0, 0
+    noisy, err_sum, err_n = [], 0.0, 0
     for item in items:
         nocs, mask = item["nocs"][:n_views].float(), item["mask"][:n_views]
-        true = nocs - 0.5  # (K, 3, H, W) centred canonical
-        coords = (true + noise * torch.randn(true.shape, generator=g)).clamp(-0.5, 0.5)
+        shifted = (nocs + noise * torch.randn(nocs.shape, generator=g)).clamp(0.0, 1.0)
         fg = mask[:, 0].bool()
-        err_sum += float((coords - true).norm(dim=1)[fg].sum())
+        err_sum += float((shifted - nocs).norm(dim=1)[fg].sum())
         err_n += int(fg.sum())
-        k, _, h, w = coords.shape
-        v_k, w_k = lift(coords[None, :, None], torch.ones(1, k, 1, h, w),
-                        item["rgb"][:n_views].float()[None], mask[None],
-                        item["occupancy"].shape[0], n_cont=n_cont, types=("identity",))
-        xs.append(_stack(*aggregate(v_k, w_k))[0])
-        occ.append(torch.as_tensor(item["occupancy"]).bool())
-    return {"inputs": torch.stack(xs), "occupancy": torch.stack(occ),
+        noisy.append({**item, "nocs": shifted, "rgb": item["rgb"][:n_views], "mask": mask})
+    vols = ground_truth_volumes(noisy, n_views=n_views)
+    return {"inputs": vols["inputs"], "occupancy": vols["occupancy"],
             "coord_error": err_sum / max(1, err_n)}
 
 

@@ -99,6 +99,16 @@ def _safe_sqrt(sq: torch.Tensor) -> torch.Tensor:
                        torch.zeros_like(sq))
 
 
+def _check_pair(pred: torch.Tensor, target: torch.Tensor, sym: str) -> None:
+    """A known type, ``pred (..., 3)`` floating and ``target`` of the same shape."""
+    _check_type(sym)
+    check_shape(pred, "pred", ("...", 3))
+    if pred.shape != target.shape:
+        raise ValueError(f"pred and target must have the same shape, got {tuple(pred.shape)} "
+                         f"and {tuple(target.shape)}")
+    check_floating(pred, "pred")
+
+
 def min_closure_distance(pred: torch.Tensor, target: torch.Tensor, sym: str) -> torch.Tensor:
     """Exact ``min_{x in g(pred)} ||x - target||``: ``(..., 3), (..., 3) -> (...)``.
 
@@ -106,13 +116,7 @@ def min_closure_distance(pred: torch.Tensor, target: torch.Tensor, sym: str) -> 
     analytic: in (radius, height) coordinates it is the distance between
     ``(r_pred, z_pred)`` and ``(r_target, z_target)``. Its gradient stays finite on the z axis.
     """
-    _check_type(sym)
-    sizes = check_shape(pred, "pred", ("...", 3))
-    if pred.shape != target.shape:
-        raise ValueError(f"pred and target must have the same shape, got {tuple(pred.shape)} "
-                         f"and {tuple(target.shape)}")
-    del sizes
-    check_floating(pred, "pred")
+    _check_pair(pred, target, sym)
     check_finite(pred, "pred")
     check_finite(target, "target")
     target = target.to(pred.dtype)
@@ -131,12 +135,7 @@ def nearest_in_closure(pred: torch.Tensor, target: torch.Tensor, sym: str) -> to
     ``pred`` rotated about z to the target's azimuth (``pred`` itself where the target lies on
     the z axis). Not meant for gradients (the choice of the closure point is discrete).
     """
-    _check_type(sym)
-    check_shape(pred, "pred", ("...", 3))
-    if pred.shape != target.shape:
-        raise ValueError(f"pred and target must have the same shape, got {tuple(pred.shape)} "
-                         f"and {tuple(target.shape)}")
-    check_floating(pred, "pred")
+    _check_pair(pred, target, sym)
     target = target.to(pred.dtype)
     if sym == "rot_cont_z":
         r_pred = torch.sqrt(pred[..., 0] ** 2 + pred[..., 1] ** 2)

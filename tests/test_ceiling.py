@@ -45,11 +45,14 @@ def test_model_volumes_match_the_model_and_force_a_type():
     model = build_model("ours", "tiny")
     items = [_item(seed=0), _item(seed=1), _item(seed=2)]
     vols = ceiling.model_volumes(model, items, n_views=2, batch_size=2)
-    rgb = torch.stack([it["rgb"][:2] for it in items])
-    mask = torch.stack([it["mask"][:2] for it in items]).float()
-    with torch.no_grad():
-        out = model(rgb, mask)
-    want = torch.cat([out["V_bar"], torch.log1p(out["W_bar"])], 1)
+    want = []
+    for chunk in (items[:2], items[2:]):  # the same batches as model_volumes (bit-identical)
+        rgb = torch.stack([it["rgb"][:2] for it in chunk])
+        mask = torch.stack([it["mask"][:2] for it in chunk]).float()
+        with torch.no_grad():
+            out = model(rgb, mask)
+        want.append(torch.cat([out["V_bar"], torch.log1p(out["W_bar"])], 1))
+    want = torch.cat(want)
     assert vols["inputs"].shape == (3, model.config.feat_channels + 1, 16, 16, 16)
     assert torch.allclose(vols["inputs"], want, atol=1e-5)
     forced = ceiling.model_volumes(model, items, n_views=2, force_type="rot_cont_z")
