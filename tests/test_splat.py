@@ -17,7 +17,7 @@ from mva_tutorial.splat import (
     splat_points,
     splat_points_reference,
 )
-from mva_tutorial.symmetry import TYPES, closure
+from mva_tutorial.symmetry import KNOWN_TYPES, TYPES, closure
 
 torch.set_num_threads(2)
 
@@ -246,7 +246,7 @@ def _lift_reference(coords, probs, feats, masks, r, n_cont, types):
     return v.reshape(b, k, *v.shape[1:]), wsum.reshape(b, k, *wsum.shape[1:])
 
 
-@pytest.mark.parametrize("types", [TYPES, ("identity",), ("rot4_z", "reflect_y")])
+@pytest.mark.parametrize("types", [TYPES, ("identity",), ("rot4_z", "reflect_y"), KNOWN_TYPES])
 def test_lift_matches_closure_reference(types, scatter_path):
     coords, probs, feats, masks = _views(types=types)
     v, w = lift(coords, probs, feats, masks, 6, n_cont=5, types=types)

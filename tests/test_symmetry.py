@@ -5,6 +5,7 @@ import torch
 
 from mva_tutorial.grid import sample_distance_field
 from mva_tutorial.symmetry import (
+    KNOWN_TYPES,
     TYPES,
     closure,
     closure_size,
@@ -20,17 +21,18 @@ from mva_tutorial.symmetry import (
 torch.manual_seed(0)
 
 
-@pytest.mark.parametrize("sym", TYPES)
+@pytest.mark.parametrize("sym", KNOWN_TYPES)
 def test_closure_size_and_contains_point(sym):
     p = torch.rand(7, 5, 3) - 0.5
     c = closure(p, sym, n=12)
     m = closure_size(sym, n=12)
     assert c.shape == (7, 5, m, 3)
     assert torch.equal(c[..., 0, :], p)  # index 0 is the point itself
-    assert m == {"identity": 1, "reflect_y": 2, "rot2_z": 2, "rot4_z": 4, "rot_cont_z": 12}[sym]
+    assert m == {"identity": 1, "reflect_y": 2, "rot2_z": 2, "rot4_z": 4, "rot_cont_z": 12,
+                 "reflect_xy": 4}[sym]
 
 
-@pytest.mark.parametrize("sym", TYPES)
+@pytest.mark.parametrize("sym", KNOWN_TYPES)
 def test_closure_is_closed(sym):
     """Applying any transformation of the type to the closure gives the same set back."""
     p = torch.rand(20, 3, dtype=torch.float64) - 0.5
@@ -59,9 +61,16 @@ def test_closure_specific_values():
     assert torch.allclose(closure(p, "reflect_y")[1], torch.tensor([0.1, -0.2, 0.3]))
     assert torch.allclose(closure(p, "rot2_z")[1], torch.tensor([-0.1, -0.2, 0.3]))
     assert torch.allclose(closure(p, "rot4_z")[1], torch.tensor([-0.2, 0.1, 0.3]))
+    # the Klein four-group of the two mirrors: it holds rot2_z's and reflect_y's closures
+    klein = closure(p, "reflect_xy")
+    assert torch.allclose(klein, torch.tensor([[0.1, 0.2, 0.3], [0.1, -0.2, 0.3],
+                                               [-0.1, 0.2, 0.3], [-0.1, -0.2, 0.3]]))
+    for sub in ("reflect_y", "rot2_z"):
+        assert torch.cdist(closure(p, sub), klein).amin(-1).max() < 1e-7
+    assert "reflect_xy" not in TYPES  # the paper's five stay the default everywhere
 
 
-@pytest.mark.parametrize("sym", TYPES)
+@pytest.mark.parametrize("sym", KNOWN_TYPES)
 def test_min_distance_zero_on_orbit(sym):
     p = torch.rand(50, 3, dtype=torch.float64) - 0.5
     orbit = closure(p, sym, n=16)
@@ -70,14 +79,14 @@ def test_min_distance_zero_on_orbit(sym):
         assert d.abs().max() < 1e-9
 
 
-@pytest.mark.parametrize("sym", TYPES[:4])
+@pytest.mark.parametrize("sym", [t for t in KNOWN_TYPES if t != "rot_cont_z"])
 def test_min_distance_matches_brute_force(sym):
     p, t = torch.rand(2, 100, 3, dtype=torch.float64) - 0.5
     brute = (closure(p, sym) - t[:, None]).norm(dim=-1).amin(-1)
     assert torch.allclose(min_closure_distance(p, t, sym), brute)
 
 
-@pytest.mark.parametrize("sym", TYPES)
+@pytest.mark.parametrize("sym", KNOWN_TYPES)
 def test_nearest_in_closure_is_on_the_orbit_at_the_min_distance(sym):
     p, t = torch.rand(2, 100, 3, dtype=torch.float64) - 0.5
     near = nearest_in_closure(p, t, sym)

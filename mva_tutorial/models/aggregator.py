@@ -27,7 +27,7 @@ import torch
 
 from .._validate import as_float_mask
 from ..splat import aggregate, lift
-from ..symmetry import TYPES
+from ..symmetry import KNOWN_TYPES, TYPES
 from .baselines import ConfigIO, VolumeModel, check_views
 from .heads import OccupancyHead
 from .unet2d import UNet2D
@@ -61,8 +61,9 @@ class ModelConfig(ConfigIO):
         self.types = tuple(self.types)
         self.unet2d_widths = tuple(int(w) for w in self.unet2d_widths)
         self.unet3d_widths = tuple(int(w) for w in self.unet3d_widths)
-        if not self.types or any(t not in TYPES for t in self.types):
-            raise ValueError(f"types must be a non-empty subset of {TYPES}, got {self.types}")
+        if not self.types or any(t not in KNOWN_TYPES for t in self.types):
+            raise ValueError(f"types must be a non-empty subset of {KNOWN_TYPES}, got "
+                             f"{self.types}")
         if len(set(self.types)) != len(self.types):
             raise ValueError(f"types must not repeat, got {self.types}")
         for name in ("n_cont", "resolution", "feat_channels", "volume_channels", "image_size",
