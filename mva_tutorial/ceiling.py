@@ -9,6 +9,10 @@ same objects:
 - ``ground truth``: the dataset's NOCS as coordinates, RGB as features (notebook 05);
 - ``ground truth + noise``: the same with Gaussian noise on every coordinate, which shows how
   the ceiling falls with the coordinate error (reported as the mean Euclidean error);
+- ``ground truth, closure of g``: exact coordinates, but every pixel splatted over its whole
+  closure under one type g, as a network that puts all its probability on g does: what the
+  symmetrisation itself costs (the circle's closure loses the azimuth, the two mirrors'
+  closure only which end is the front and which side is left);
 - ``learned``: a trained model's own lifting (its coordinates, probabilities and features), as
   predicted or with all the probability forced onto one symmetry type.
 
@@ -35,6 +39,7 @@ from .evaluate import iou
 from .experiments import Refiner, ground_truth_volumes
 from .models import occupancy_loss
 from .splat import aggregate, lift
+from .symmetry import closure_size
 
 THRESHOLDS = (0.3, 0.35, 0.4, 0.5)
 
@@ -84,6 +89,38 @@ def noisy_ground_truth_volumes(items: Sequence[Mapping], noise: float = 0.0, n_v
     vols = ground_truth_volumes(noisy, n_views=n_views)
     return {"inputs": vols["inputs"], "occupancy": vols["occupancy"],
             "coord_error": err_sum / max(1, err_n)}
+
+
+@torch.no_grad()
+def closure_ground_truth_volumes(items: Sequence[Mapping], sym: str, n_views: int = 4,
+                                 n_cont: int = 16) -> dict[str, torch.Tensor]:
+    """Ground-truth lifting with every pixel splatted over its closure under type ``sym``.
+
+    Args:
+        items: dataset items with ``rgb (K, 3, H, W)``, ``mask (K, 1, H, W)``,
+            ``nocs (K, 3, H, W)`` and ``occupancy (R, R, R)``; the first ``n_views`` views.
+        sym: a symmetry type (:data:`~mva_tutorial.symmetry.KNOWN_TYPES`); ``"identity"``
+            gives :func:`noisy_ground_truth_volumes` without noise.
+        n_cont: closure points on the circle of ``rot_cont_z``.
+
+    Returns:
+        ``inputs (N, 4, R, R, R)`` = ``[V_bar (RGB); log(1 + W_bar)]`` and ``occupancy
+        (N, R, R, R)`` bool.
+
+    Convention: the true NOCS minus 0.5 are the coordinates (centred frame), probability 1 on
+    ``sym``; every closure point carries the pixel's full weight, as in the model's splat.
+    """
+    _check_items(items)
+    closure_size(sym, n_cont)  # raises on an unknown type
+    xs, occ = [], []
+    for item in items:
+        mask = item["mask"][:n_views].float()[None]  # (1, K, 1, H, W)
+        coords = (item["nocs"][:n_views].float() - 0.5)[None, :, None]  # (1, K, 1, 3, H, W)
+        v_k, w_k = lift(coords, torch.ones_like(mask), item["rgb"][:n_views].float()[None],
+                        mask, item["occupancy"].shape[-1], n_cont=n_cont, types=(sym,))
+        xs.append(_stack(*aggregate(v_k, w_k))[0])
+        occ.append(torch.as_tensor(item["occupancy"]).bool())
+    return {"inputs": torch.stack(xs), "occupancy": torch.stack(occ)}
 
 
 @torch.no_grad()
@@ -179,6 +216,8 @@ def _liftings(model_name: str) -> list[tuple[str, dict]]:
     """The conditions of the table: (label, how to build its volumes)."""
     rows = [("ground truth", {"noise": 0.0})]
     rows += [(f"ground truth + noise sd {s:g}", {"noise": s}) for s in (0.03, 0.06, 0.09)]
+    rows += [(f"ground truth, closure of {t}", {"closure": t})
+             for t in ("reflect_xy", "rot_cont_z")]
     rows += [(f"{model_name}, as predicted", {"model": None})]
     rows += [(f"{model_name}, all on {t}", {"model": t}) for t in ("reflect_y", "identity")]
     return rows
@@ -194,7 +233,13 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--views", type=int, default=4)
     p.add_argument("--out", default=None, help="write the results as JSON lines here")
+    p.add_argument("--only", default=None,
+                   help="run only the rows whose label contains this text (e.g. 'closure')")
     args = p.parse_args(argv)
+    rows = [r for r in _liftings(args.model) if args.only is None or args.only in r[0]]
+    if not rows:
+        p.error(f"--only {args.only!r} matches no row; the rows are: "
+                + "; ".join(label for label, _ in _liftings(args.model)))
     torch.set_num_threads(min(2, torch.get_num_threads()))
     model = load_pretrained(args.model).float()
     train_set = data.MVADataset("train", args.views, 0, config="small")
@@ -209,9 +254,13 @@ def main(argv=None) -> int:
     widths = model.config.unet3d_widths
     print(f"| lifting | coordinate error | best val IoU (threshold) | IoU at {THRESHOLDS} |")
     print("|---|---|---|---|")
-    for label, how in _liftings(args.model):
+    for label, how in rows:
         t0 = time.time()
-        if "noise" in how:
+        if "closure" in how:
+            tr = closure_ground_truth_volumes(train_items, how["closure"], args.views)
+            va = closure_ground_truth_volumes(val_items, how["closure"], args.views)
+            err = "0 (symmetrised)"
+        elif "noise" in how:
             tr = noisy_ground_truth_volumes(train_items, how["noise"], args.views, seed=0)
             va = noisy_ground_truth_volumes(val_items, how["noise"], args.views, seed=1)
             err = f"{va['coord_error']:.3f}"

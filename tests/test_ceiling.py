@@ -74,3 +74,24 @@ def test_fit_refiner_learns_and_reports_every_threshold():
     assert max(hist[-1]["iou"].values()) > 0.3
     with pytest.raises(ValueError, match="occupancy"):
         ceiling.fit_refiner(vols["inputs"], vols["occupancy"][:2], steps=1)
+
+
+def test_closure_lifting_symmetrises_the_ground_truth():
+    items = [_item(seed=0), _item(seed=1)]
+    plain = ceiling.closure_ground_truth_volumes(items, "identity", n_views=2)
+    ref = ceiling.noisy_ground_truth_volumes(items, 0.0, n_views=2)
+    assert torch.allclose(plain["inputs"], ref["inputs"], atol=1e-6)
+    klein = ceiling.closure_ground_truth_volumes(items, "reflect_xy", n_views=2)["inputs"]
+    assert klein.shape == (2, 4, 16, 16, 16)
+    for dims in ((2,), (3,), (2, 3)):  # mirror x, mirror y, both: the same volume
+        assert torch.allclose(klein.flip(dims), klein, atol=1e-5)
+    assert not torch.allclose(plain["inputs"].flip((2,)), plain["inputs"], atol=1e-3)
+    circle = ceiling.closure_ground_truth_volumes(items, "rot_cont_z", n_views=2)["inputs"]
+    assert torch.allclose(torch.rot90(circle, 1, (2, 3)), circle, atol=1e-5)  # 16 samples
+    with pytest.raises(ValueError, match="unknown symmetry type"):
+        ceiling.closure_ground_truth_volumes(items, "spin")
+
+
+def test_cli_only_must_match_a_row():
+    with pytest.raises(SystemExit):
+        ceiling.main(["--only", "no such row"])
