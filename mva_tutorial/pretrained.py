@@ -80,7 +80,7 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu"):
         raise ValueError(f"{path} holds a {saved_class} but method {method!r} builds a "
                          f"{spec.model_class.__name__}")
     try:
-        config = spec.config_class.from_dict({**_config_overrides(ckpt), **spec.fixed})
+        config = spec.config_class.from_dict({**spec.fixed, **_config_overrides(ckpt)})
         model = spec.model_class(config)
         state = {k: v.float() if v.is_floating_point() else v
                  for k, v in ckpt["state_dict"].items()}
@@ -96,8 +96,9 @@ def _config_overrides(ckpt: dict) -> dict:
     from .methods import METHODS
 
     cfg = dict(ckpt["model_config"])
-    for name in METHODS[ckpt["method"]].fixed:  # fixed by the method (ours: the types)
-        cfg.pop(name, None)
+    for name in METHODS[ckpt["method"]].fixed:  # fixed by the method...
+        if name != "types":  # ...but the types are the checkpoint's (train --types)
+            cfg.pop(name, None)
     return cfg
 
 

@@ -70,6 +70,7 @@ class TrainConfig:
     seed: int = 0
     detach_coords: bool = True
     weights: dict | None = None  # loss term -> weight; None: the method's defaults
+    types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
 
 
 def _dist_info() -> tuple[int, int, int]:
@@ -171,6 +172,11 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
     elif not cfg.detach_coords:
         raise ValueError(f"--no-detach has no meaning for {cfg.method!r} (it has no "
                          "coordinates to detach)")
+    if cfg.types is not None:
+        if "types" not in spec.config_fields():
+            raise ValueError(f"--types has no meaning for {cfg.method!r} (it predicts no "
+                             "symmetry types)")
+        model_kw["types"] = tuple(cfg.types)  # ModelConfig checks them (KNOWN_TYPES)
     if device == "cuda" and not torch.cuda.is_available():
         raise RuntimeError("--device cuda was asked for but torch.cuda.is_available() is False")
     rank, world, local_rank = _dist_info()
@@ -336,6 +342,9 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-detach", action="store_true",
                    help="let the task losses reach the coordinates and probabilities")
+    p.add_argument("--types", default=None,
+                   help="comma-separated symmetry types f_theta predicts, in order (default: the "
+                        "method's; e.g. the paper's five plus reflect_xy: README \"Results\")")
     p.add_argument("--dump-params", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     run = RUN_CONFIGS[args.config]
@@ -345,7 +354,8 @@ def main(argv=None) -> int:
                                       else run["pretrain_steps"]),
                       batch_size=run["batch_size"], lr=run["lr"], val_every=run["val_every"],
                       val_objects=run["val_objects"], seed=args.seed,
-                      detach_coords=not args.no_detach)
+                      detach_coords=not args.no_detach,
+                      types=None if args.types is None else tuple(args.types.split(",")))
     train(cfg, args.out, args.device, args.resume, args.dump_params)
     return 0
 

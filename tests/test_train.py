@@ -56,6 +56,18 @@ def test_nosym_method_trains(tmp_path):
     assert model.config.types == ("identity",)
 
 
+def test_types_option_trains_the_sixth_type(tmp_path):
+    types = ("identity", "reflect_y", "rot2_z", "rot4_z", "rot_cont_z", "reflect_xy")
+    ckpt = train(_cfg(steps=2, val_every=2, types=types), tmp_path)
+    model, _ = load_checkpoint(ckpt)
+    assert model.config.types == types
+    assert model.encoder(torch.rand(1, 3, 32, 32), torch.ones(1, 1, 32, 32))["probs"].shape[1] == 6
+    with pytest.raises(ValueError, match="no meaning for 'r2n2'"):
+        train(_cfg(method="r2n2", steps=1, types=types), tmp_path)
+    with pytest.raises(ValueError, match="types must be a non-empty subset"):
+        train(_cfg(steps=1, types=("identity", "spin")), tmp_path)
+
+
 def test_checkpoint_errors(tiny_run, tmp_path):
     _, ckpt = tiny_run
     state = torch.load(ckpt, weights_only=True)
