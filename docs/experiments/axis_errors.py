@@ -17,9 +17,10 @@ from mva_tutorial.analysis import axis_errors
 torch.set_num_threads(2)
 val = data.MVADataset("val", 4, 0, config="small")
 items = [val[i] for i in range(len(val))]
-for name, types in (("ours", ("reflect_y", "rot2_z", "identity")), ("ours_nosym", ("identity",))):
+wanted = ("reflect_xy", "reflect_y", "rot2_z", "identity")
+for name in ("ours", "ours_nosym"):
     model = mva_tutorial.load_pretrained(name).float()
-    for t in types:
+    for t in (t for t in wanted if t in model.config.types):
         print(f"{name}, type {t}: |error| of x y z (closure folded) | error of predicting 0")
         for c, r in axis_errors(model, items, t).items():
             print(f"  {c:8s} {np.round(r['error'], 3)} | {np.round(r['zero'], 3)}")
