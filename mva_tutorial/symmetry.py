@@ -23,6 +23,10 @@ rot4_z         rotations by 0, 90, 180, 270 degrees      4
 rot_cont_z     rotations by 2 pi i / n, i = 0..n-1       n (exact circle in the loss)
 =============  ========================================  ==========================
 
+One more type, not in the paper, is known to every function here (:data:`KNOWN_TYPES`) but
+is not in :data:`TYPES`: ``reflect_xy``, the two mirrors {x, (x, -y, z), (-x, y, z),
+(-x, -y, z)}, M = 4 (README "Results": the front-back ambiguity experiment).
+
 Index 0 of every closure is the point itself.
 """
 
@@ -92,7 +96,8 @@ def symmetry_matrices(sym: str, n: int = 16, dtype=torch.float32, device=None) -
 def closure(points: torch.Tensor, sym: str, n: int = 16) -> torch.Tensor:
     """The closure g(x) of each point: ``(..., 3) -> (..., M, 3)``.
 
-    M = 1, 2, 2, 4, n for the types of :data:`TYPES`; index 0 is the point itself and, for
+    M = 1, 2, 2, 4, n for the types of :data:`TYPES` (4 for ``reflect_xy``); index 0 is the
+    point itself and, for
     ``rot_cont_z``, point i is the rotation by ``2 pi i / n`` about z.
     """
     check_shape(points, "points", ("...", 3))
