@@ -97,8 +97,7 @@ def closure(points: torch.Tensor, sym: str, n: int = 16) -> torch.Tensor:
     """The closure g(x) of each point: ``(..., 3) -> (..., M, 3)``.
 
     M = 1, 2, 2, 4, n for the types of :data:`TYPES` (4 for ``reflect_xy``); index 0 is the
-    point itself and, for
-    ``rot_cont_z``, point i is the rotation by ``2 pi i / n`` about z.
+    point itself and, for ``rot_cont_z``, point i is the rotation by ``2 pi i / n`` about z.
     """
     check_shape(points, "points", ("...", 3))
     check_floating(points, "points")
