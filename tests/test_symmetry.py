@@ -105,11 +105,18 @@ def test_nearest_in_closure_is_on_the_orbit_at_the_min_distance(sym):
 
 
 def test_continuous_distance_agrees_with_dense_sampling():
-    p, t = torch.rand(2, 200, 3, dtype=torch.float64) - 0.5
-    dense = (closure(p, "rot_cont_z", n=20000) - t[:, None]).norm(dim=-1).amin(-1)
+    g = torch.Generator().manual_seed(3)
+    p, t = torch.rand(2, 200, 3, dtype=torch.float64, generator=g) - 0.5
+    n = 20000
+    dense = (closure(p, "rot_cont_z", n=n) - t[:, None]).norm(dim=-1).amin(-1)
     exact = min_closure_distance(p, t, "rot_cont_z")
     assert (exact <= dense + 1e-12).all()  # the exact min is never above a sampled one
-    assert torch.allclose(exact, dense, atol=1e-6)
+    # and the sampled one is above it by at most the sampling gap: with the nearest sample
+    # at most pi / n from the best angle, dense^2 - exact^2 = 2 r_p r_t (1 - cos dphi)
+    r_p, r_t = p[:, :2].norm(dim=-1), t[:, :2].norm(dim=-1)
+    gap = 2 * r_p * r_t * (1 - math.cos(math.pi / n))
+    assert (dense**2 - exact**2 <= gap + 1e-12).all()
+    assert torch.allclose(exact, dense, atol=1e-5)
 
 
 def test_continuous_gradient_finite_on_axis():
