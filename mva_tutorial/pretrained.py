@@ -80,7 +80,8 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu"):
         raise ValueError(f"{path} holds a {saved_class} but method {method!r} builds a "
                          f"{spec.model_class.__name__}")
     try:
-        config = spec.config_class.from_dict({**spec.fixed, **_config_overrides(ckpt)})
+        # the checkpoint's own config (its types too: train --types) over the method's defaults
+        config = spec.config_class.from_dict({**spec.fixed, **ckpt["model_config"]})
         model = spec.model_class(config)
         state = {k: v.float() if v.is_floating_point() else v
                  for k, v in ckpt["state_dict"].items()}
@@ -90,16 +91,6 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu"):
                          f"config?): {str(e).splitlines()[0]}") from e
     model.set_threshold(ckpt["threshold"])
     return model.to(device).eval(), ckpt
-
-
-def _config_overrides(ckpt: dict) -> dict:
-    from .methods import METHODS
-
-    cfg = dict(ckpt["model_config"])
-    for name in METHODS[ckpt["method"]].fixed:  # fixed by the method...
-        if name != "types":  # ...but the types are the checkpoint's (train --types)
-            cfg.pop(name, None)
-    return cfg
 
 
 def load_pretrained(name: str, device: str = "cpu"):
