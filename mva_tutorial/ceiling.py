@@ -225,11 +225,13 @@ def _liftings(model_name: str) -> list[tuple[str, dict]]:
 
 def main(argv=None) -> int:
     from . import data
-    from .pretrained import load_pretrained
+    from .pretrained import load_checkpoint, load_pretrained
 
     p = argparse.ArgumentParser(prog="python -m mva_tutorial.ceiling", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", default="ours", help="shipped checkpoint whose lifting to test")
+    p.add_argument("--checkpoint", default=None,
+                   help="a checkpoint file to test instead (e.g. a train --types run)")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--views", type=int, default=4)
     p.add_argument("--out", default=None, help="write the results as JSON lines here")
@@ -241,7 +243,8 @@ def main(argv=None) -> int:
         p.error(f"--only {args.only!r} matches no row; the rows are: "
                 + "; ".join(label for label, _ in _liftings(args.model)))
     torch.set_num_threads(min(2, torch.get_num_threads()))
-    model = load_pretrained(args.model).float()
+    model = (load_pretrained(args.model) if args.checkpoint is None
+             else load_checkpoint(args.checkpoint)[0]).float()
     train_set = data.MVADataset("train", args.views, 0, config="small")
     val_set = data.MVADataset("val", args.views, 0, config="small")
     train_items = [train_set[i] for i in range(len(train_set))]

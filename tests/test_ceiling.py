@@ -95,3 +95,8 @@ def test_closure_lifting_symmetrises_the_ground_truth():
 def test_cli_only_must_match_a_row():
     with pytest.raises(SystemExit):
         ceiling.main(["--only", "no such row"])
+
+
+def test_cli_checkpoint_must_exist(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        ceiling.main(["--checkpoint", str(tmp_path / "missing.pt"), "--only", "closure"])
