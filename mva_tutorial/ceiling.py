@@ -92,8 +92,8 @@ def noisy_ground_truth_volumes(items: Sequence[Mapping], noise: float = 0.0, n_v
 
 
 @torch.no_grad()
-def closure_ground_truth_volumes(items: Sequence[Mapping], sym: str, n_views: int = 4,
-                                 n_cont: int = 16) -> dict[str, torch.Tensor]:
+def closure_ground_truth_volumes(items: Sequence[Mapping], sym: str,
+                                 n_views: int = 4) -> dict[str, torch.Tensor]:
     """Ground-truth lifting with every pixel splatted over its closure under type ``sym``.
 
     Args:
@@ -101,26 +101,20 @@ def closure_ground_truth_volumes(items: Sequence[Mapping], sym: str, n_views: in
             ``nocs (K, 3, H, W)`` and ``occupancy (R, R, R)``; the first ``n_views`` views.
         sym: a symmetry type (:data:`~mva_tutorial.symmetry.KNOWN_TYPES`); ``"identity"``
             gives :func:`noisy_ground_truth_volumes` without noise.
-        n_cont: closure points on the circle of ``rot_cont_z``.
 
     Returns:
         ``inputs (N, 4, R, R, R)`` = ``[V_bar (RGB); log(1 + W_bar)]`` and ``occupancy
         (N, R, R, R)`` bool.
 
-    Convention: the true NOCS minus 0.5 are the coordinates (centred frame), probability 1 on
-    ``sym``; every closure point carries the pixel's full weight, as in the model's splat.
+    Convention: notebook 05's symmetric ground-truth lifting
+    (:func:`~mva_tutorial.experiments.ground_truth_volumes` with ``use_symmetry``), every item
+    given the type ``sym`` instead of the one it was built with.
     """
     _check_items(items)
-    closure_size(sym, n_cont)  # raises on an unknown type
-    xs, occ = [], []
-    for item in items:
-        mask = item["mask"][:n_views].float()[None]  # (1, K, 1, H, W)
-        coords = (item["nocs"][:n_views].float() - 0.5)[None, :, None]  # (1, K, 1, 3, H, W)
-        v_k, w_k = lift(coords, torch.ones_like(mask), item["rgb"][:n_views].float()[None],
-                        mask, item["occupancy"].shape[-1], n_cont=n_cont, types=(sym,))
-        xs.append(_stack(*aggregate(v_k, w_k))[0])
-        occ.append(torch.as_tensor(item["occupancy"]).bool())
-    return {"inputs": torch.stack(xs), "occupancy": torch.stack(occ)}
+    closure_size(sym)  # raises on an unknown type
+    vols = ground_truth_volumes([{**item, "symmetry": sym} for item in items], n_views=n_views,
+                                use_symmetry=True)
+    return {"inputs": vols["inputs"], "occupancy": vols["occupancy"]}
 
 
 @torch.no_grad()

@@ -38,7 +38,7 @@ from scipy import ndimage
 
 from ._validate import check_finite, check_floating, check_shape
 from .splat import aggregate, lift
-from .symmetry import TYPES
+from .symmetry import KNOWN_TYPES
 
 __all__ = ["EVIDENCE_EPS", "aggregate_ground_truth", "coverage_curve", "evidence_outside",
            "ground_truth_lift", "surface_cells", "surface_coverage"]
@@ -142,8 +142,8 @@ def _check_item(item) -> dict:
 def _lift_type(symmetry: str, use_symmetry: bool) -> str:
     if not use_symmetry:
         return "identity"
-    if symmetry not in TYPES:
-        raise ValueError(f"the item's symmetry {symmetry!r} is not one of {TYPES} (ShapeNet "
+    if symmetry not in KNOWN_TYPES:
+        raise ValueError(f"the item's symmetry {symmetry!r} is not one of {KNOWN_TYPES} (ShapeNet "
                          "objects record 'unknown'); use use_symmetry=False for it")
     return symmetry
 

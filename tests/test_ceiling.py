@@ -54,7 +54,16 @@ def test_model_volumes_match_the_model_and_force_a_type():
         want.append(torch.cat([out["V_bar"], torch.log1p(out["W_bar"])], 1))
     want = torch.cat(want)
     assert vols["inputs"].shape == (3, model.config.feat_channels + 1, 16, 16, 16)
-    assert torch.allclose(vols["inputs"], want, atol=1e-5)
+    # Two forward passes of this freshly initialised model are not bit-identical from run to run
+    # (about 3e-5 in the coordinates, so a cell's splat weight moves by up to ~0.2 %), and
+    # V_bar = V / W divides that by W where only a tail of a weight lands (W ~ 1e-5). So
+    # compare the weighted features V_bar * W_bar and the weights, with a tolerance relative to
+    # their size; wrong batching or views would be off by O(1).
+    def weighted(x):
+        w = torch.expm1(x[:, -1:])
+        return torch.cat([x[:, :-1] * w, w], 1)
+
+    assert torch.allclose(weighted(vols["inputs"]), weighted(want), rtol=1e-2, atol=1e-3)
     forced = ceiling.model_volumes(model, items, n_views=2, force_type="rot_cont_z")
     assert forced["inputs"].shape == vols["inputs"].shape
     assert not torch.allclose(forced["inputs"], vols["inputs"])
