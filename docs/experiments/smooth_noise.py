@@ -2,6 +2,8 @@
 independent noise of the same size? (README "Results", exploratory)
 
     python docs/experiments/smooth_noise.py 0.05 0 2 4 8
+    python docs/experiments/smooth_noise.py 0.025 2
+    python docs/experiments/smooth_noise.py 0.0375 2
 
 The ceiling's ground-truth rows (``mva_tutorial.ceiling``: a fresh h_psi and occupancy head,
 L_vol only, 2,000 steps on fixed 4-view liftings of the 455 training objects, scored on the 65
@@ -11,7 +13,7 @@ independent per-pixel noise, and a very wide blur tends to one shift per view
 (``correlated_noise.py``). Each view gets its own field: white noise ``(3, H, W)``, blurred,
 rescaled to the wanted standard deviation, added to the NOCS. Printed: the mean coordinate
 error over the object pixels and the validation IoU at each threshold. Output:
-``smooth_noise.log``.
+``smooth_noise.log`` (the three commands' lines in that order).
 """
 
 import json
