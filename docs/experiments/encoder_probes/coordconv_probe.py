@@ -1,0 +1,84 @@
+"""Warm-up probe of f_theta with pixel-position input channels (CoordConv; not in the package).
+
+    python docs/experiments/encoder_probes/coordconv_probe.py 1000 > .../coordconv_1000.log
+
+The shipped UNet2D (16, 32, 64) with two more input channels, the pixel centre's position
+``(u, v)`` scaled to ``[-1, 1]`` (Liu et al. 2018, "An intriguing failing of convolutional
+neural networks and the CoordConv solution"). A convolution is translation invariant, but here
+the position in the image carries geometry: every camera looks at (about) the origin from
+distance 2 (DESIGN.md section 1), so a pixel's offset from the image centre says where its
+point lies across the view, relative to the object's centre. Then the same warm-up as
+warmup_probe.py and the per-type costs of type_costs.py on the validation split.
+"""
+
+import json
+import sys
+import time
+
+import torch
+import torch.nn.functional as F
+
+from mva_tutorial import data
+from mva_tutorial.analysis import type_costs
+from mva_tutorial.methods import build_model, warmup_loss
+from mva_tutorial.models.unet2d import ConvBlock2d, UNet2D
+from mva_tutorial.train import TrainConfig, _batches, _cosine, _first_views, validate_warmup
+
+
+class CoordConvUNet2D(UNet2D):
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.down[0] = ConvBlock2d(6, self.widths[0])
+
+    def forward(self, rgb, mask):
+        n, _, h, w = rgb.shape
+        v = (torch.arange(h, dtype=rgb.dtype) + 0.5) / h * 2 - 1  # pixel centres, [-1, 1]
+        u = (torch.arange(w, dtype=rgb.dtype) + 0.5) / w * 2 - 1
+        uv = torch.stack(torch.meshgrid(u, v, indexing="xy"))  # (2, H, W): u along columns
+        x = torch.cat([rgb, mask.to(rgb.dtype), uv.expand(n, 2, h, w)], dim=1)
+        skips = []
+        for i, block in enumerate(self.down):
+            if i > 0:
+                x = F.max_pool2d(x, 2)
+            x = block(x)
+            skips.append(x)
+        for lateral, block, skip in zip(self.lateral, self.up, reversed(skips[:-1])):
+            x = F.interpolate(lateral(x), size=skip.shape[-2:], mode="bilinear",
+                              align_corners=False)
+            x = block(x + skip)
+        g = self.n_types
+        coords = 0.5 * torch.tanh(self.coord_head(x)).view(n, g, 3, h, w)
+        return {"feats": self.feat_head(x), "coords": coords,
+                "probs": torch.softmax(self.prob_head(x), dim=1)}
+
+
+steps = int(sys.argv[1])
+torch.set_num_threads(2)
+torch.manual_seed(0)
+train_set = data.MVADataset("train", 5, 0, config="small", views="random")
+val_set = data.MVADataset("val", 4, 0, config="small")
+model = build_model("ours", "default")
+c = model.config
+model.encoder = CoordConvUNet2D(c.feat_channels, len(c.types), c.unet2d_widths)
+warm = warmup_loss("ours", model)
+print("params f_theta", sum(p.numel() for p in model.encoder.parameters()))
+opt = torch.optim.Adam(warm.parameters(), lr=1e-3)
+sched = torch.optim.lr_scheduler.LambdaLR(opt, _cosine(steps))
+batches = _batches(train_set, TrainConfig(), 1, 0, torch.Generator().manual_seed(0))
+t0 = time.time()
+for s in range(1, steps + 1):
+    terms = warm(_first_views(next(batches), 4))
+    loss = sum(terms.values())
+    opt.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+    opt.step()
+    sched.step()
+    if s % 250 == 0 or s == steps:
+        v = validate_warmup(warm, val_set, "cpu", 65)
+        train = {k: float(x.detach()) for k, x in terms.items()}
+        print(json.dumps({"step": s, "sec_per_step": (time.time() - t0) / s, "train": train,
+                          **v}), flush=True)
+for sym, r in type_costs(model, [val_set[i] for i in range(len(val_set))]).items():
+    print(sym, r["objects"], " ".join(
+        f"{t}:{r['coord'][t]:.3f}+{r['spurious'][t]:.3f} p{r['prob'][t]:.2f}" for t in c.types))
