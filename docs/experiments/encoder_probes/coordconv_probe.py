@@ -16,7 +16,7 @@ import sys
 import time
 
 import torch
-import torch.nn.functional as F
+from torch import nn
 
 from mva_tutorial import data
 from mva_tutorial.analysis import type_costs
@@ -25,31 +25,28 @@ from mva_tutorial.models.unet2d import ConvBlock2d, UNet2D
 from mva_tutorial.train import TrainConfig, _batches, _cosine, _first_views, validate_warmup
 
 
+class WithPixelPosition(nn.Module):
+    """``(N, C, H, W) -> (N, C + 2, H, W)``: appends the pixel centres' (u, v) in [-1, 1],
+    then applies ``block``."""
+
+    def __init__(self, block: nn.Module):
+        super().__init__()
+        self.block = block
+
+    def forward(self, x):
+        n, _, h, w = x.shape
+        v = (torch.arange(h, dtype=x.dtype) + 0.5) / h * 2 - 1  # pixel centres
+        u = (torch.arange(w, dtype=x.dtype) + 0.5) / w * 2 - 1
+        uv = torch.stack(torch.meshgrid(u, v, indexing="xy"))  # (2, H, W): u along columns
+        return self.block(torch.cat([x, uv.expand(n, 2, h, w)], dim=1))
+
+
 class CoordConvUNet2D(UNet2D):
+    """The shipped UNet2D whose first block reads ``[rgb; mask; u; v]``."""
+
     def __init__(self, *args, **kw):
         super().__init__(*args, **kw)
-        self.down[0] = ConvBlock2d(6, self.widths[0])
-
-    def forward(self, rgb, mask):
-        n, _, h, w = rgb.shape
-        v = (torch.arange(h, dtype=rgb.dtype) + 0.5) / h * 2 - 1  # pixel centres, [-1, 1]
-        u = (torch.arange(w, dtype=rgb.dtype) + 0.5) / w * 2 - 1
-        uv = torch.stack(torch.meshgrid(u, v, indexing="xy"))  # (2, H, W): u along columns
-        x = torch.cat([rgb, mask.to(rgb.dtype), uv.expand(n, 2, h, w)], dim=1)
-        skips = []
-        for i, block in enumerate(self.down):
-            if i > 0:
-                x = F.max_pool2d(x, 2)
-            x = block(x)
-            skips.append(x)
-        for lateral, block, skip in zip(self.lateral, self.up, reversed(skips[:-1])):
-            x = F.interpolate(lateral(x), size=skip.shape[-2:], mode="bilinear",
-                              align_corners=False)
-            x = block(x + skip)
-        g = self.n_types
-        coords = 0.5 * torch.tanh(self.coord_head(x)).view(n, g, 3, h, w)
-        return {"feats": self.feat_head(x), "coords": coords,
-                "probs": torch.softmax(self.prob_head(x), dim=1)}
+        self.down[0] = WithPixelPosition(ConvBlock2d(6, self.widths[0]))
 
 
 steps = int(sys.argv[1])

@@ -13,7 +13,10 @@ that view (folded over the closure, ``symmetry.nearest_in_closure``):
 - ``scale``: ``near ~ s * truth`` about the origin; the view's coordinates are divided by s;
 - ``scale+shift``: ``near ~ s * truth + t``; each pixel's coordinate becomes
   ``(p - h(t)) / s``, h the mirror that folded it (every element of the group is its own
-  inverse).
+  inverse);
+- ``similarity``: the error-minimising direction, ``truth ~ s * R @ near + t`` with a rotation
+  R (Umeyama's least squares), refolded and refitted three times; each pixel's coordinate
+  becomes ``s * R @ near + t``.
 
 The truth is used for the train and the validation objects alike, so this measures what a
 perfect per-view alignment could give, not a method. It also prints the mean folded
@@ -41,6 +44,8 @@ SYM = "reflect_xy"
 
 def aligned(p, q, mode):
     """``p, q (n, 3)``: prediction and truth of one view's foreground -> corrected p."""
+    if mode == "similarity":
+        return _similarity(p.double(), q.double()).to(p.dtype)
     pts = closure(p, SYM)  # (n, 4, 3); the group elements in closure order
     which = ((pts - q[:, None]) ** 2).sum(-1).argmin(1)  # (n,)
     near = pts[torch.arange(len(p)), which]
@@ -53,6 +58,20 @@ def aligned(p, q, mode):
     s = max(s, 0.2)
     h_t = closure(t.expand_as(p), SYM)[torch.arange(len(p)), which]  # h(t) per pixel
     return (p - h_t) / s
+
+
+def _similarity(p, q, rounds=3):
+    """``truth ~ s R near + t`` fitted by least squares (Umeyama), refolding between rounds."""
+    x = nearest_in_closure(p, q, SYM)
+    for _ in range(rounds):
+        xc, qc = x - x.mean(0), q - q.mean(0)
+        u, sv, vt = torch.linalg.svd(qc.T @ xc)  # R = U D V^T maps x's frame onto q's
+        d = torch.ones(3, dtype=x.dtype)
+        d[2] = torch.sign(torch.det(u @ vt))
+        rot = u @ torch.diag(d) @ vt
+        s = float((sv * d).sum() / (xc * xc).sum().clamp_min(1e-12))
+        x = nearest_in_closure((s * xc @ rot.T + q.mean(0)).clamp(-0.5, 0.5), q, SYM)
+    return x
 
 
 @torch.no_grad()
@@ -86,9 +105,9 @@ def volumes(model, items, mode, batch_size=8):
 
 @torch.no_grad()
 def view_errors(model, items):
-    """Mean folded per-pixel error of each view, with no, scale and scale+shift correction."""
+    """Mean folded per-pixel error of a view, with no correction and with each of the three."""
     g = model.config.types.index(SYM)
-    res = {m: [] for m in ("none", "scale", "scale+shift")}
+    res = {m: [] for m in ("none", "scale", "scale+shift", "similarity")}
     for item in items:
         mask = item["mask"][:4].float()
         pred = predict_types(model, item["rgb"][:4], mask)["coords"][:, g]  # (4, 3, H, W)
