@@ -125,7 +125,7 @@ def view_errors(model, items):
 
 model = load_checkpoint(sys.argv[1])[0].float().eval()
 only_errors = "--errors" in sys.argv[2:]
-modes = [m for m in sys.argv[2:] if m != "--errors"] or ["scale", "scale+shift"]
+modes = [m for m in sys.argv[2:] if m != "--errors"] or ["scale+shift", "scale", "similarity"]
 train = data.MVADataset("train", 4, 0, config="small")
 val = data.MVADataset("val", 4, 0, config="small")
 train_items = [train[i] for i in range(len(train))]
