@@ -76,6 +76,17 @@ def _check_cam2world(c2w, xp) -> None:
     err = RtR - (torch.eye(3, dtype=R.dtype, device=R.device) if xp is torch else np.eye(3))
     if float(abs(err).max()) > 1e-4:
         raise ValueError("cam2world[..., :3, :3] is not a rotation; pass a rigid camera-to-world")
+    det = torch.linalg.det(R) if xp is torch else np.linalg.det(R)
+    if bool((det < 0).any()):
+        raise ValueError("cam2world[..., :3, :3] is a reflection (determinant -1), not a rotation; "
+                         "a mirrored camera flips the image: pass a right-handed camera-to-world "
+                         "(look_at builds one)")
+    bottom = c2w[..., 3, :].detach() if xp is torch else c2w[..., 3, :]
+    want = (torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=R.dtype, device=R.device) if xp is torch
+            else np.array([0.0, 0.0, 0.0, 1.0]))
+    if float(abs(bottom - want).max()) > 1e-4:
+        raise ValueError("cam2world's last row must be (0, 0, 0, 1), a rigid homogeneous "
+                         "transform")
 
 
 # --------------------------------------------------------------------------- building cameras
@@ -236,6 +247,9 @@ def pixel_grid(H: int, W: int, like: Array | None = None) -> Array:
 
     numpy float64, or a tensor of ``like``'s dtype and device when ``like`` is a tensor.
     """
+    for name, n in (("H", H), ("W", W)):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+            raise TypeError(f"{name} must be an int (a number of pixels), got {n!r}")
     if H < 1 or W < 1:
         raise ValueError(f"need H, W >= 1, got {H}, {W}")
     if isinstance(like, torch.Tensor):

@@ -178,24 +178,31 @@ def evaluate_methods(models: dict, dataset, views: Sequence[int] = DEFAULT_VIEWS
     batches = list(_batches(dataset, batch_size, device, indices=indices))
     if not batches:
         raise ValueError("no objects to evaluate (empty split or subset)")
+    from tqdm.auto import tqdm
+
     results = {}
     for name, model in models.items():
         model.eval()
         _check_compatible(model, batches[0], name)
         t0 = time.time()
         results[name] = {}
+        bar = tqdm(total=len(views) * len(batches), desc=f"evaluate {name}", unit="batch",
+                   leave=False, disable=not verbose)
         for k in views:
             res = defaultdict(list)
+            bar.set_postfix(views=k)
             for batch in batches:
                 for key, v in _batch_metrics(model, batch, image_metrics, k).items():
                     res[key] += v
+                bar.update()
             results[name][k] = dict(res)
             if verbose:
                 msg = f"  {name} views={k}: IoU {np.mean(res['iou']):.3f}"
                 if image_metrics:
                     msg += (f"  L1x100 {np.mean(res['l1x100']):.2f}  PSNR "
                             f"{np.mean(res['psnr']):.2f}  SSIM {np.mean(res['ssim']):.3f}")
-                print(msg, flush=True)
+                bar.write(msg)
+        bar.close()
         if verbose:
             print(f"  {name}: {len(results[name][views[0]]['iou'])} objects in "
                   f"{time.time() - t0:.0f} s", flush=True)

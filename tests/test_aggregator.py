@@ -196,7 +196,7 @@ def test_bad_configs_and_inputs_raise(model):
 
 def test_bad_masks_dtypes_and_empty_batches_are_named(model):
     """Masks must be bool or in [0, 1] (an 8-bit 0/255 mask would weigh pixels 255 times);
-    rgb must match the weights' dtype; B = 0 and V = 0 are errors, not reshape tracebacks."""
+    rgb must lie in [0, 1] and match the weights' dtype; B = 0 and V = 0 are errors, not reshape tracebacks."""
     rgb, mask = _views()
     with pytest.raises(ValueError, match=r"mask values must lie in \[0, 1\].*mask > 0"):
         model(rgb, mask.to(torch.uint8) * 255)
@@ -204,6 +204,10 @@ def test_bad_masks_dtypes_and_empty_batches_are_named(model):
         model(rgb, -mask.float())
     with pytest.raises(ValueError, match="mask contains"):
         model(rgb, mask.float() * float("nan"))
+    with pytest.raises(ValueError, match=r"rgb must lie in \[0, 1\].*divided by 255"):
+        model(rgb * 255, mask)  # an 8-bit image converted to float but not scaled
+    with pytest.raises(ValueError, match=r"rgb must lie in \[0, 1\].*mean/std"):
+        model(rgb - 0.5, mask)
     ints = model(rgb, mask.to(torch.uint8))["occupancy_logits"]  # 0/1 integers are fine
     assert torch.equal(ints, model(rgb, mask)["occupancy_logits"])
     with pytest.raises(TypeError, match="torch.float64 but the model's weights are torch.float32"):

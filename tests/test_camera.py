@@ -222,6 +222,19 @@ def test_bad_inputs_give_clear_errors():
         C.camera_rays(torch.tensor(K)[None], torch.eye(4)[None].expand(2, 4, 4), 4, 4)
     with pytest.raises(TypeError):
         C.camera_rays(K, T, 4, 4)
+    mirrored = np.diag([-1.0, 1.0, 1.0, 1.0])  # orthogonal, but a reflection
+    with pytest.raises(ValueError, match="reflection"):
+        C.project(np.zeros(3), K, mirrored)
+    with pytest.raises(ValueError, match="reflection"):
+        C.camera_rays(torch.tensor(K)[None], torch.tensor(mirrored)[None], 8, 8)
+    projective = np.eye(4)
+    projective[3, 2] = 0.5
+    with pytest.raises(ValueError, match=r"last row must be \(0, 0, 0, 1\)"):
+        C.project(np.zeros(3), K, projective)
+    with pytest.raises(TypeError, match="H must be an int"):
+        C.pixel_grid(8.0, 8)
+    with pytest.raises(TypeError, match="W must be an int"):
+        C.camera_rays(torch.tensor(K)[None], torch.eye(4)[None], 8, 8.5)
 
 
 def test_bad_resize_factors_and_distances_are_refused():

@@ -116,6 +116,7 @@ def test_cli_writes_the_results_folder_with_dashes_for_missing_methods(ckpt_dir,
                    "--per-category", "1", "--order-per-category", "1", "--orders", "2"]) == 0
     printed = capsys.readouterr().out
     assert "dnp: no shipped checkpoint" in printed and "Table 1" in printed
+    assert "ours views=1: IoU" in printed and "r2n2 views=4: IoU" in printed
     rows = _read(out / "iou.csv")
     assert list(rows[0]) == ["method", "views", "category", "iou"]
     assert list(_read(out / "l1.csv")[0]) == ["method", "views", "category", "l1x100"]

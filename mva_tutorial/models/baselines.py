@@ -81,8 +81,9 @@ def _sync_threshold(module: VolumeModel, incompatible_keys) -> None:
 def check_views(rgb: torch.Tensor, mask: torch.Tensor,
                 view_mask: torch.Tensor | None, like: torch.Tensor | None = None) -> dict:
     """Check ``rgb (B, K, 3, H, W)``, ``mask (B, K, 1, H, W)`` and ``view_mask (B, K)``
-    (optional); returns the named sizes. K = 0 or B = 0 is a ``ValueError``; masks must be
-    bool or in ``[0, 1]``. ``like`` (a parameter of the model): ``rgb`` must have its dtype and
+    (optional); returns the named sizes. K = 0 or B = 0 is a ``ValueError``; ``rgb`` must lie
+    in ``[0, 1]`` (DESIGN.md section 2: 8-bit images divided by 255) and masks must be bool or
+    in ``[0, 1]``. ``like`` (a parameter of the model): ``rgb`` must have its dtype and
     device, so that a mismatch is named here rather than deep inside a convolution."""
     if isinstance(rgb, torch.Tensor) and rgb.dim() == 5 and rgb.shape[1] == 0:
         raise ValueError("rgb has zero views (K = 0); the model needs at least one view")
@@ -92,6 +93,11 @@ def check_views(rgb: torch.Tensor, mask: torch.Tensor,
     check_shape(mask, "mask", ("B", "K", 1, "H", "W"), sizes)
     check_floating(rgb, "rgb")
     check_finite(rgb, "rgb")
+    lo, hi = float(rgb.min()), float(rgb.max())
+    if lo < -1e-3 or hi > 1 + 1e-3:
+        hint = ("; 8-bit images must be divided by 255" if hi > 2 else
+                "; undo any mean/std normalisation" if lo < 0 else "")
+        raise ValueError(f"rgb must lie in [0, 1], got values in [{lo:.3g}, {hi:.3g}]{hint}")
     check_mask(mask, "mask")
     if view_mask is not None:
         check_shape(view_mask, "view_mask", ("B", "K"), sizes)
