@@ -196,7 +196,8 @@ def test_bad_configs_and_inputs_raise(model):
 
 def test_bad_masks_dtypes_and_empty_batches_are_named(model):
     """Masks must be bool or in [0, 1] (an 8-bit 0/255 mask would weigh pixels 255 times);
-    rgb must lie in [0, 1] and match the weights' dtype; B = 0 and V = 0 are errors, not reshape tracebacks."""
+    rgb must lie in [0, 1] and match the weights' dtype; B = 0 and V = 0 are errors, not
+    reshape tracebacks."""
     rgb, mask = _views()
     with pytest.raises(ValueError, match=r"mask values must lie in \[0, 1\].*mask > 0"):
         model(rgb, mask.to(torch.uint8) * 255)
