@@ -70,7 +70,7 @@ def type_costs(model, items, n_views: int = 4, n: int = 16) -> dict[str, dict[st
     pixels, ``coord`` = L_c of C^g alone (``min_{x in g(C^g)} ||x - t||``) and ``spurious`` =
     L_s of C^g alone (``max_{x in g(C^g)} D(S, x)``), next to ``prob``, the mean ``P^g``. The
     softmax is trained towards the type with the smallest ``coord + spurious``, so this shows
-    why it chose what it chose (README "Results": the circle trap).
+    why it chose what it chose (docs/accuracy_gap.md: the symmetry trap).
 
     Args:
         model: a model with ``encoder`` and ``config.types`` (ours, ours_nosym).
@@ -121,7 +121,7 @@ def axis_errors(model, items, sym: str, n_views: int = 4) -> dict[str, dict[str,
     Beside it, ``zero`` is the error of predicting 0 on every axis (the mean ``|x|, |y|, |z|``
     of the truth): an axis whose error is close to ``zero`` is one the network does not know
     the sign of, e.g. the front-back axis x of a car seen from an angle where both ends look
-    alike (README "Results": the circle trap).
+    alike (docs/accuracy_gap.md: the symmetry trap).
 
     Args:
         model: a model with ``encoder`` and ``config.types`` (ours, ours_nosym).

@@ -17,7 +17,7 @@ same objects:
   predicted or with all the probability forced onto one symmetry type.
 
 The refinement is trained on the training split and scored on the validation split (never the
-test split), at the thresholds :data:`THRESHOLDS`; README "Results" quotes the table.
+test split), at the thresholds :data:`THRESHOLDS`; docs/accuracy_gap.md quotes the table.
 
 Convention: inputs are ``(N, C, R, R, R)`` volumes indexed ``[n, c, i, j, k]`` = (x, y, z), as
 in DESIGN.md section 1; coordinates are centred canonical ones in ``[-0.5, 0.5]``.

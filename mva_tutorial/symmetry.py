@@ -25,7 +25,7 @@ rot_cont_z     rotations by 2 pi i / n, i = 0..n-1       n (exact circle in L_c)
 
 One more type, not in the paper, is known to every function here (:data:`KNOWN_TYPES`) but
 is not in :data:`TYPES`: ``reflect_xy``, the two mirrors {x, (x, -y, z), (-x, y, z),
-(-x, -y, z)}, M = 4 (README "Results": the front-back ambiguity experiment).
+(-x, -y, z)}, M = 4 (docs/accuracy_gap.md: the front-back ambiguity experiment).
 
 Index 0 of every closure is the point itself.
 """
@@ -235,7 +235,7 @@ def coord_loss(coords: torch.Tensor, probs: torch.Tensor, target: torch.Tensor,
     so a type that the softmax has given up on early (P^g near 0) stops learning its
     coordinates and cannot win the probability back with better ones. A floor of ``1 / G``
     keeps all G coordinate predictions learning (whether they then win is up to their
-    L_c + L_s: README "Results"); with ``G = 1`` (P = 1) it changes nothing.
+    L_c + L_s: docs/accuracy_gap.md); with ``G = 1`` (P = 1) it changes nothing.
 
     Args:
         coords: ``(B, G, 3, H, W)`` predicted centred canonical coordinates per type.

@@ -363,7 +363,7 @@ def main(argv=None) -> int:
                    help="let the task losses reach the coordinates and probabilities")
     p.add_argument("--types", default=None,
                    help="comma-separated symmetry types f_theta predicts, in order (default: the "
-                        "method's; e.g. the paper's five plus reflect_xy: README \"Results\")")
+                        "method's; e.g. the paper's five plus reflect_xy: docs/accuracy_gap.md)")
     p.add_argument("--dump-params", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     try:
