@@ -347,7 +347,7 @@ def main(argv=None) -> int:
                    help="what to train: ours (default), ours_nosym, dnp (Depth and Pose) or "
                         "r2n2 (3D-R2N2)")
     p.add_argument("--config", default="reduced", choices=sorted(RUN_CONFIGS),
-                   help="reduced (default: the README's 40-minute CPU run) or tiny (seconds)")
+                   help="reduced (default: the README's 35-minute CPU run) or tiny (seconds)")
     p.add_argument("--out", default="runs",
                    help="output folder (default: runs; the shipped checkpoints were trained "
                         "into data_small/checkpoints)")

@@ -194,3 +194,60 @@ def test_cli_unknown_method_and_device_are_one_line(tmp_path, capsys):
     assert "unknown method 'foo'" in capsys.readouterr().err
     assert E.main(["--device", "gpu", "--out", str(tmp_path)]) == 2
     assert "not a torch device" in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("ignore:divide by zero:RuntimeWarning")  # PSNR of a perfect render
+def test_image_metrics_match_their_definitions(tiny_test):
+    """L1 x100, PSNR and SSIM of the novel views against values computed here from their
+    definitions: a perfect render gives L1 0 and SSIM 1; a known distortion gives the L1 and
+    PSNR (data range 1, averaged over the views) of the formula."""
+    model = _model("ours")
+    batch = torch.utils.data.default_collate([tiny_test[i] for i in range(2)])
+    gt = batch["novel_rgb"]  # (B, V, 3, H, W)
+    rendered = {"views": gt}
+    model.render = lambda volume, K, cam2world: rendered["views"]  # instance attribute only
+    res = E._batch_metrics(model, batch, image_metrics=True)
+    np.testing.assert_allclose(res["l1x100"], 0.0, atol=1e-6)
+    np.testing.assert_allclose(res["ssim"], 1.0, atol=1e-6)
+    rendered["views"] = 0.8 * gt + 0.15  # still in [0, 1], so the clamp changes nothing
+    res = E._batch_metrics(model, batch, image_metrics=True)
+    err = (rendered["views"] - gt).double()
+    l1 = 100 * err.abs().mean((1, 2, 3, 4))
+    psnr = (10 * torch.log10(1.0 / err.pow(2).mean((2, 3, 4)))).mean(1)
+    np.testing.assert_allclose(res["l1x100"], l1.numpy(), rtol=1e-5)
+    np.testing.assert_allclose(res["psnr"], psnr.numpy(), rtol=1e-5)
+    assert all(0 < s < 1 for s in res["ssim"])
+    rendered["views"] = gt + 2.0  # out of range: clamped to white before any metric
+    res = E._batch_metrics(model, batch, image_metrics=True)
+    np.testing.assert_allclose(res["l1x100"], (100 * (1 - gt).mean((1, 2, 3, 4))).numpy(),
+                               rtol=1e-5)
+
+
+class _FixedProbs:
+    """A stand-in model whose occupancy probabilities are given: 0.45 on the true cells, 0.32
+    on a band of false cells, 0.1 elsewhere."""
+
+    def eval(self):
+        return self
+
+    def predict_occupancy(self, rgb, mask):
+        return self.probs[: rgb.shape[0]]
+
+
+def test_choose_threshold_takes_the_first_best_threshold_of_the_grid():
+    R = 8
+    occ = torch.zeros(3, R, R, R, dtype=torch.bool)
+    occ[:, 2:5, 2:5, 2:5] = True
+    probs = torch.full(occ.shape, 0.1)
+    probs[occ] = 0.45
+    probs[:, 6] = 0.32  # false positives for every threshold <= 0.30
+    items = [{"rgb": torch.zeros(1, 3, 4, 4), "mask": torch.ones(1, 1, 4, 4),
+              "occupancy": occ[i], "category": "chair"} for i in range(3)]
+    model = _FixedProbs()
+    model.probs = probs
+    thr, best = E.choose_threshold(model, items)
+    assert thr == 0.35 and best == pytest.approx(1.0)  # 0.35, 0.40, 0.45 tie: the first wins
+    low = E.iou(probs >= 0.30, occ).mean()
+    assert low < 0.5  # the band is larger than the object, so a low threshold loses
+    thr, best = E.choose_threshold(model, items, thresholds=(0.1, 0.3, 0.5))
+    assert thr == 0.3 and best == pytest.approx(float(low))

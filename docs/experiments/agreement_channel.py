@@ -1,4 +1,4 @@
-"""Probe: does a view-agreement channel help the 3D stage? (README "Results", exploratory)
+"""Probe: does a view-agreement channel help the 3D stage? (docs/accuracy_gap.md, exploratory)
 
     python docs/experiments/agreement_channel.py ours 0.05
 

@@ -1,4 +1,4 @@
-"""Per-axis coordinate errors of the shipped models on the validation split (README "Results").
+"""Per-axis coordinate errors of the shipped models on the validation split (docs/accuracy_gap.md).
 
     python docs/experiments/axis_errors.py > docs/experiments/axis_errors_val.txt
 

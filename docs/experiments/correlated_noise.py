@@ -1,5 +1,5 @@
 """Probe: does it matter whether coordinate errors are independent per pixel or shared by a
-view? (README "Results", exploratory)
+view? (docs/accuracy_gap.md, exploratory)
 
     python docs/experiments/correlated_noise.py 0.05
     SCALE=0.87,0.11 python docs/experiments/correlated_noise.py 0

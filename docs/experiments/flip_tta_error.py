@@ -1,5 +1,5 @@
 """Probe: does test-time mirroring average the shipped `ours`' coordinate error away?
-(exploratory; README "Results")
+(exploratory; docs/accuracy_gap.md)
 
     python docs/experiments/flip_tta_error.py
 

@@ -1,5 +1,5 @@
 """Probe: does a coordinate error that is smooth across a view's pixels hurt more than
-independent noise of the same size? (README "Results", exploratory)
+independent noise of the same size? (docs/accuracy_gap.md, exploratory)
 
     python docs/experiments/smooth_noise.py 0.05 0 2 4 8
     python docs/experiments/smooth_noise.py 0.025 2

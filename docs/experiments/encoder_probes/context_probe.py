@@ -1,4 +1,4 @@
-"""Warm-up probe of f_theta with a global layout code (not in the package; README "Results").
+"""Warm-up probe of f_theta with a global layout code (not in the package; docs/accuracy_gap.md).
 
     python docs/experiments/encoder_probes/context_probe.py 1000 > .../context_1000.log
 

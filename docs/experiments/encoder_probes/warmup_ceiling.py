@@ -1,4 +1,4 @@
-"""The ceiling of a warm-up probe's lifting (exploratory; README "Results").
+"""The ceiling of a warm-up probe's lifting (exploratory; docs/accuracy_gap.md).
 
     python docs/experiments/encoder_probes/warmup_ceiling.py \
         runs/encoder_probes/enc_ours_16-32-64_10000.pt

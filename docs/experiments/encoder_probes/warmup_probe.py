@@ -4,8 +4,9 @@
 
 The warm-up stage of ``train`` (CoordWarmup, 4 views, Adam with cosine decay over N steps,
 gradient clipping at 5) on an encoder of the given widths; saves the encoder under
-``runs/encoder_probes/`` for ``type_costs.py``. Exploratory (README "Results", "What limits the
-IoU"); the ``*.log`` files beside it are its output.
+``runs/encoder_probes/`` for ``type_costs.py``. Exploratory (docs/accuracy_gap.md, "Capacity,
+step size and inputs are not what holds f_theta back"); the ``*.log`` files beside it are its
+output.
 """
 
 import json

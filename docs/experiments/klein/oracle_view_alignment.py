@@ -1,5 +1,5 @@
 """Upper bound of view-level consistency: the six-type lifting with each view's shared error
-removed by an oracle (exploratory; README "Results", klein/README.md).
+removed by an oracle (exploratory; docs/accuracy_gap.md, klein/README.md).
 
     python docs/experiments/klein/oracle_view_alignment.py runs/six_types/ours.pt
     python docs/experiments/klein/oracle_view_alignment.py runs/six_types/ours.pt --errors

@@ -1,4 +1,4 @@
-"""Where the six-type run puts its probability, on the validation split (README "Results").
+"""Where the six-type run puts its probability, on the validation split (docs/accuracy_gap.md).
 
     python docs/experiments/klein/type_shares_six_types.py runs/six_types/ours.pt
 

@@ -1,4 +1,4 @@
-"""Warm-up probe of f_theta with a chosen type list (README "Results", the sixth type).
+"""Warm-up probe of f_theta with a chosen type list (docs/accuracy_gap.md, the sixth type).
 
     python docs/experiments/klein/warmup_probe_six_types.py 1500 \\
         identity,reflect_y,rot2_z,rot4_z,rot_cont_z,reflect_xy
