@@ -92,15 +92,9 @@ def reproduce(out: str = "results", train: bool = False) -> int:
     print("[2/3] self-check")
     checks = selfcheck()
     print("[3/3] evaluation")
-    evaluated = {}
-    try:
-        from . import evaluate
-    except ImportError:
-        evaluate = None
-    if evaluate is None or not hasattr(evaluate, "reproduce_tables"):
-        print("  the evaluation of shipped checkpoints is not part of this version yet")
-    else:
-        evaluated = evaluate.reproduce_tables(out_dir, train=train)
+    from . import evaluate
+
+    evaluated = evaluate.reproduce_tables(out_dir, train=train)
     summary = {"version": __version__, "dataset": str(root), "objects": len(manifest["objects"]),
                "selfcheck": checks, "evaluated": evaluated,
                "seconds": round(time.time() - t0, 1)}

@@ -94,7 +94,8 @@ def check_mask(mask: torch.Tensor, name: str = "mask") -> None:
         check_finite(mask, name)
     elif mask.is_complex():
         raise TypeError(f"{name} must be bool or real, got {mask.dtype}")
-    lo, hi = float(mask.min()), float(mask.max())
+    m = mask.detach()  # a soft mask may require grad; its range is only read here
+    lo, hi = float(m.min()), float(m.max())
     if lo < 0 or hi > 1:
         raise ValueError(f"{name} values must lie in [0, 1] (1 on the object), got {lo:g} to "
                          f"{hi:g}; for an 8-bit mask pass mask > 0 (a bool mask)")

@@ -102,7 +102,8 @@ def test_pose_vector_round_trip_and_gradcheck():
     assert torch.allclose(cam2world_from_pose(pose), T, atol=1e-9)
     assert torch.allclose(cam2world_from_pose(torch.cat([3 * pose[:, :2], pose[:, 2:]], 1)), T,
                           atol=1e-9), "only the direction of (sin, cos) matters"
-    assert float(pose_loss(pose, T)) < 1e-9 and float(pose_loss(pose + 0.1, T)) > 0.09
+    assert float(pose_loss(pose, T)) < 1e-9
+    assert float(pose_loss(pose + 0.1, T)) == pytest.approx(0.1)  # L1: the mean offset
     # differentiable: pose -> cam2world -> unprojected points, in float64
     K = torch.tensor(C.intrinsics(4)).expand(2, 3, 3)
     depth = 2 + torch.rand(2, 4, 4, dtype=torch.float64)
@@ -243,10 +244,7 @@ def test_conv_gru_matches_reference_and_gradcheck():
 def tiny_batch():
     from mva_tutorial import data
 
-    try:
-        ds = data.MVADataset("train", 3, 2, config="tiny")
-    except Exception as e:  # noqa: BLE001 - the data could not be built here
-        pytest.skip(f"tiny dataset unavailable: {e}")
+    ds = data.MVADataset("train", 3, 2, config="tiny")  # builds it if missing, as elsewhere
     return torch.utils.data.default_collate([ds[i] for i in range(2)])
 
 
@@ -303,6 +301,71 @@ def test_gradient_reaches_all_parameters(method):
     missing = [n for n, p in model.named_parameters()
                if p.grad is None or not p.grad.abs().sum() > 0]
     assert not missing, missing
+
+
+@pytest.mark.parametrize("name", ["ours", "ours_nosym"])
+def test_gradient_reaches_every_parameter_of_ours(name):
+    """The joint loss of ours reaches every parameter with a non-zero gradient (the encoder's
+    coordinate and probability heads through L_c and L_s, since the splat is detached), except
+    ours_nosym's probability head: with one type P = 1 and nothing depends on it."""
+    torch.manual_seed(0)
+    model = build_model(name, "tiny")
+    batch = _batch(size=32, r=16)
+    g = torch.Generator().manual_seed(1)
+    batch["nocs"] = torch.rand(2, 3, 3, 32, 32, generator=g)
+    batch["distance_field"] = torch.rand(2, 1, 16, 16, 16, generator=g)
+    terms = training_loss(name, model)(batch)
+    sum(terms.values()).backward()
+    missing = {n for n, p in model.named_parameters()
+               if p.grad is None or not p.grad.abs().sum() > 0}
+    expected = ({n for n, _ in model.named_parameters() if "prob_head" in n}
+                if name == "ours_nosym" else set())
+    assert missing == expected
+
+
+@pytest.mark.parametrize("name", ["ours", "ours_nosym", "dnp", "r2n2"])
+def test_training_loss_terms_equal_their_definitions_per_view(name):
+    """Every term of each method's training loss, recomputed here view by view from the model's
+    outputs: L_c / L_s on each view with its own object's NOCS (centred) and distance field,
+    depth and pose on each view, L_vol as a plain BCE, L_vs as the L1 of each object's renders.
+    A wiring mistake (the field repeated in the wrong order, NOCS not centred) changes them."""
+    import torch.nn.functional as F
+
+    from mva_tutorial.models.dnp import depth_loss, pose_loss
+    from mva_tutorial.symmetry import coord_loss, spurious_loss
+
+    torch.manual_seed(0)
+    model = build_model(name, "tiny").eval()
+    batch = _batch(size=32, r=16)
+    g = torch.Generator().manual_seed(2)
+    batch["nocs"] = torch.rand(2, 3, 3, 32, 32, generator=g)
+    batch["distance_field"] = torch.rand(2, 1, 16, 16, 16, generator=g)
+    with torch.no_grad():
+        terms = training_loss(name, model)(batch)
+        out = model(batch["rgb"], batch["mask"], **({"K": batch["K"]} if name == "dnp" else {}))
+        want = {"vol": F.binary_cross_entropy_with_logits(
+            out["occupancy_logits"][:, 0], batch["occupancy"].float())}
+        want["view"] = torch.stack([
+            (model.render(out["volume"][b:b + 1], batch["K"][b:b + 1],
+                          batch["novel_cam2world"][b:b + 1]) - batch["novel_rgb"][b:b + 1]).abs()
+            for b in range(2)]).mean()
+        views = [(b, k) for b in range(2) for k in range(3)]
+        if name.startswith("ours"):
+            c, types = model.config, model.config.types
+            coords = torch.stack([out["coords"][b, k] for b, k in views])
+            probs = torch.stack([out["probs"][b, k] for b, k in views])
+            mask = torch.stack([batch["mask"][b, k] for b, k in views])
+            target = torch.stack([batch["nocs"][b, k] - 0.5 for b, k in views])
+            field = torch.stack([batch["distance_field"][b] for b, k in views])
+            want["coord"] = coord_loss(coords, probs, target, mask, types=types,
+                                       min_coord_weight=1 / len(types))
+            want["spurious"] = spurious_loss(coords, probs, field, mask, n=c.n_cont, types=types)
+        if name == "dnp":
+            want["depth"] = depth_loss(out["depth"], batch["depth"], batch["mask"])
+            want["pose"] = pose_loss(out["pose"], batch["cam2world"], model.config.distance)
+    assert set(terms) == set(want)
+    for k in want:
+        torch.testing.assert_close(terms[k], want[k], rtol=1e-5, atol=1e-6, msg=k)
 
 
 @pytest.mark.parametrize("name", ["ours", "ours_nosym", "dnp", "r2n2"])

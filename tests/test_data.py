@@ -84,6 +84,24 @@ def test_nocs_matches_occupancy(built):
     assert hit.mean() > 0.97
 
 
+def test_distance_field_is_zero_on_the_surface_in_the_grid_axis_order(built):
+    """The stored distance field (the one L_s reads) is near 0 at the object's own surface
+    points, read through grid.sample_distance_field; with its x and z axes swapped it is not,
+    so the test would catch an axis-order mistake in writing or reading it."""
+    from mva_tutorial.grid import sample_distance_field
+
+    ds = MVADataset("test", n_views=5, n_novel=0, config=CFG, root=built, build=False)
+    for i in range(len(ds)):
+        item = ds[i]
+        pts = item["nocs"].permute(0, 2, 3, 1)[item["mask"][:, 0]] - 0.5  # (P, 3) centred
+        field = item["distance_field"][None]  # (1, 1, S, S, S)
+        cell = 1.0 / field.shape[-1]
+        d = sample_distance_field(field, pts[None])[0]
+        swapped = sample_distance_field(field.transpose(2, 4), pts[None])[0]
+        assert float(d.median()) < 0.5 * cell, (i, float(d.median()))
+        assert float(swapped.median()) > float(d.median()) + 0.25 * cell, i
+
+
 def test_bad_inputs(built, tmp_path):
     with pytest.raises(ValueError, match="unknown dataset config"):
         data.get_config("huge")

@@ -31,7 +31,9 @@ def test_loss_matches_naive_bce():
 def test_loss_is_finite_for_extreme_logits():
     logits = torch.tensor([-200.0, 200.0]).view(1, 1, 1, 1, 2).expand(1, 1, 2, 2, 2).contiguous()
     target = torch.zeros(1, 2, 2, 2, dtype=torch.bool)
-    assert torch.isfinite(occupancy_loss(logits, target))
+    loss = occupancy_loss(logits, target)
+    # half the cells have logit 200 against target 0 (BCE 200 each), half -200 (BCE 0): mean 100
+    assert torch.isfinite(loss) and float(loss) == pytest.approx(100.0)
 
 
 def test_bad_shapes_raise():

@@ -7,6 +7,7 @@ from mva_tutorial.grid import sample_volume
 from mva_tutorial.models.renderer import (
     DepthScoreNet,
     VolumeRenderer,
+    composite,
     ray_depths,
     ray_points,
     sample_frustum,
@@ -198,3 +199,24 @@ def test_gradcheck_sample_frustum_and_score_net():
     depth = torch.linspace(-1, 1, 4, dtype=torch.float64)[None, None, :, None, None]
     depth = depth.expand(1, 1, 4, 3, 3).contiguous()
     assert torch.autograd.gradcheck(lambda f: net(f, depth), (feats,))
+
+
+def test_gradcheck_composite_and_the_whole_renderer():
+    """float64 gradchecks of the softmax compositing (features and scores) and of the whole
+    renderer (ray points, trilinear sampling, occlusion net, compositing, decoder) with respect
+    to the volume, at a size gradcheck can afford."""
+    g = torch.Generator().manual_seed(8)
+    feats = torch.randn(1, 2, 3, 2, 2, generator=g, dtype=torch.float64, requires_grad=True)
+    scores = torch.randn(1, 1, 3, 2, 2, generator=g, dtype=torch.float64, requires_grad=True)
+    depths = torch.linspace(1.5, 2.5, 3, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda f, s: composite(f, s, depths), (feats, scores))
+    torch.manual_seed(8)
+    ren = _small_renderer(channels=1, image_size=4, ray_grid=2, depth_samples=3,
+                          score_width=2, decoder_width=2).double()
+    K, c2w = cameras(1, 1, 4, seed=8)
+    vol = torch.randn(1, 1, 3, 3, 3, generator=g, dtype=torch.float64, requires_grad=True)
+    out = ren(vol, K, c2w)
+    assert out["rgb"].shape == (1, 1, 3, 4, 4)
+    assert torch.autograd.gradcheck(lambda v: ren(v, K, c2w)["rgb"], (vol,))
+    grad = torch.autograd.grad(out["rgb"].sum(), vol)[0]
+    assert grad.abs().sum() > 0  # the image does depend on the volume

@@ -303,6 +303,19 @@ def test_lift_gradcheck(scatter_path):
     assert torch.autograd.gradcheck(fn, args)
 
 
+def test_lift_gradcheck_through_a_soft_mask(scatter_path):
+    """A float mask that requires grad takes the ungathered path (no foreground index): its
+    gradient, and those of the other inputs through it, are checked too."""
+    types = ("identity", "reflect_y", "rot_cont_z")
+    coords, probs, feats, _ = _views(b=1, k=2, c=2, h=2, w=3, types=types, seed=19,
+                                     dtype=torch.float64)
+    soft = torch.rand(1, 2, 1, 2, 3, dtype=torch.float64,
+                      generator=torch.Generator().manual_seed(3)) * 0.8 + 0.1
+    args = [t.clone().requires_grad_() for t in (coords, probs, feats, soft)]
+    fn = lambda c, p, f, m: lift(c, p, f, m, 3, n_cont=3, types=types)
+    assert torch.autograd.gradcheck(fn, args)
+
+
 # ----------------------------------------------------------------------------- aggregate
 
 
@@ -375,6 +388,8 @@ def test_aggregate_gradcheck():
     v = v.detach().requires_grad_()
     w = (w.detach() + 0.1).requires_grad_()  # away from the eps clamp
     assert torch.autograd.gradcheck(aggregate, (v, w))
+    view_mask = torch.tensor([[0.3, 0.9]], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(aggregate, (v, w, view_mask))
 
 
 @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])

@@ -123,11 +123,14 @@ def test_continuous_gradient_finite_on_axis():
     p = torch.tensor([[0.0, 0.0, 0.2]], dtype=torch.float64, requires_grad=True)
     t = torch.tensor([[0.3, 0.1, -0.1]], dtype=torch.float64)
     min_closure_distance(p, t, "rot_cont_z").sum().backward()
-    assert torch.isfinite(p.grad).all()
-    # and the target on the axis too
+    # the distance is sqrt(r_t^2 + (p_z - t_z)^2): d/dp_z = (p_z - t_z) / d, and 0 across the
+    # axis (the safe subgradient at r_p = 0)
+    d = math.sqrt(0.1 + 0.3**2)
+    assert torch.allclose(p.grad, torch.tensor([[0.0, 0.0, 0.3 / d]], dtype=torch.float64))
+    # and the target on the axis too: the distance is |p|, its gradient p / |p|
     p2 = torch.tensor([[0.2, 0.1, 0.0]], dtype=torch.float64, requires_grad=True)
     min_closure_distance(p2, torch.zeros(1, 3, dtype=torch.float64), "rot_cont_z").sum().backward()
-    assert torch.isfinite(p2.grad).all()
+    assert torch.allclose(p2.grad, p2.detach() / p2.detach().norm())
 
 
 def _loss_inputs(b=2, g=5, h=6, w=5, dtype=torch.float64):

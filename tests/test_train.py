@@ -31,7 +31,11 @@ def test_training_writes_checkpoint_and_log(tiny_run):
     assert log[0]["event"] == "start"
     assert any("val_iou" in r for r in log) and any(r.get("event") == "threshold" for r in log)
     steps = [r for r in log if "loss" in r]
-    assert steps and all(set(r) >= {"coord", "spurious", "vol", "view"} for r in steps)
+    assert steps and all(set(r) >= {"coord", "spurious", "vol", "view"} for r in steps
+                         if r["stage"] == "joint")
+    for r in steps:  # the logged loss is the weighted sum of the logged terms (weights 1 here)
+        terms = [r[k] for k in ("coord", "spurious", "vol", "view") if k in r]
+        assert r["loss"] == pytest.approx(sum(terms), rel=1e-5)
     model, meta = load_checkpoint(ckpt)
     assert meta["step"] == 3 and meta["method"] == "ours" and len(meta["manifest_hash"]) == 64
     assert 0 < float(model.threshold) < 1
@@ -238,3 +242,16 @@ def test_cli_user_errors_are_one_line(capsys):
     assert "error: steps and pretrain_steps must be >= 0" in capsys.readouterr().err
     assert main(["--config", "tiny", "--types", "identity,rot3_z", "--out", "/tmp/unused"]) == 2
     assert "types" in capsys.readouterr().err
+
+
+def test_loss_weights_are_applied_to_the_logged_loss(tmp_path):
+    """A non-default TrainConfig.weights reaches the optimised loss: the logged loss is
+    sum(weight * term) with the given weights, in the warm-up and the joint stage alike."""
+    w = {"coord": 2.0, "spurious": 0.5, "vol": 3.0, "view": 0.25}
+    train(_cfg(steps=10, pretrain_steps=15, val_every=100, weights=w), tmp_path)
+    log = [json.loads(line) for line in (tmp_path / "ours_log.jsonl").read_text().splitlines()]
+    steps = [r for r in log if "loss" in r]
+    assert {r["stage"] for r in steps} == {"warmup", "joint"}
+    for r in steps:
+        want = sum(w[k] * r[k] for k in w if k in r)
+        assert r["loss"] == pytest.approx(want, rel=1e-5), r

@@ -93,7 +93,7 @@ def check_views(rgb: torch.Tensor, mask: torch.Tensor,
     check_shape(mask, "mask", ("B", "K", 1, "H", "W"), sizes)
     check_floating(rgb, "rgb")
     check_finite(rgb, "rgb")
-    lo, hi = float(rgb.min()), float(rgb.max())
+    lo, hi = float(rgb.detach().min()), float(rgb.detach().max())
     if lo < -1e-3 or hi > 1 + 1e-3:
         hint = ("; 8-bit images must be divided by 255" if hi > 2 else
                 "; undo any mean/std normalisation" if lo < 0 else "")

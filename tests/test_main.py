@@ -1,0 +1,64 @@
+"""Tests for mva_tutorial.__main__: ``python -m mva_tutorial [status|selfcheck|reproduce]``.
+
+``reproduce`` is run with the small dataset and the evaluation replaced by the tiny dataset and
+a stub (the real evaluation is tested in test_evaluate.py), so that the test checks the main
+job's own work: its three stages, their order and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from mva_tutorial import __main__ as M
+from mva_tutorial import __version__, data, evaluate
+
+
+def test_selfcheck_passes_and_reports_its_measurements(capsys):
+    assert M.main(["selfcheck"]) == 0
+    out = capsys.readouterr().out
+    assert "self-check passed" in out
+    res = M.selfcheck(verbose=False)
+    assert res["nocs_in_occupied_cells"] > 0.95
+    assert res["coord_loss_on_orbit"] < 1e-9 and res["splat_vs_adjoint_max_err"] < 1e-5
+
+
+def test_status_names_the_renderer_datasets_and_checkpoints(capsys):
+    data.ensure_dataset("tiny")
+    info = M.status()
+    assert info["version"] == __version__
+    assert info["renderer"] in ("egl", "osmesa"), info["renderer"]
+    assert set(info["datasets"]) == set(data.CONFIGS)
+    assert {"train", "val", "test"} <= set(info["datasets"]["tiny"])
+    assert isinstance(info["checkpoints"], list)
+    assert M.main([]) == 0  # status is the default
+    printed = capsys.readouterr().out
+    assert "renderer" in printed and "datasets" in printed
+
+
+def test_reproduce_runs_its_three_stages_and_writes_the_summary(tmp_path, monkeypatch, capsys):
+    tiny_root = data.ensure_dataset("tiny")
+    calls = []
+    monkeypatch.setattr(data, "ensure_dataset", lambda name: calls.append(name) or tiny_root)
+
+    def fake_tables(out_dir, train=False):
+        calls.append(("tables", str(out_dir), train))
+        return {"ours": {"4": 0.5}}
+
+    monkeypatch.setattr(evaluate, "reproduce_tables", fake_tables)
+    out = tmp_path / "results"
+    assert M.main(["reproduce", "--out", str(out)]) == 0
+    assert calls == ["small", ("tables", str(out), False)]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["objects"] == len(data.load_manifest(tiny_root)["objects"])
+    assert summary["evaluated"] == {"ours": {"4": 0.5}}
+    assert summary["selfcheck"]["nocs_in_occupied_cells"] > 0.95
+    printed = capsys.readouterr().out
+    assert printed.index("[1/3]") < printed.index("[2/3]") < printed.index("[3/3]")
+
+
+def test_unknown_subcommand_is_an_argparse_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        M.main(["nope"])
+    assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err
