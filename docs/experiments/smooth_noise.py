@@ -14,9 +14,15 @@ independent per-pixel noise, and a very wide blur tends to one shift per view
 rescaled to the wanted standard deviation, added to the NOCS. Printed: the mean coordinate
 error over the object pixels and the validation IoU at each threshold. Output:
 ``smooth_noise.log`` (the three commands' lines in that order).
+
+``STEPS=6000`` (an environment variable; default 2,000) trains the refinement longer, as
+``refiner_capacity.py``'s ``long`` row does for the shipped lifting; ``sd`` 0 is exact ground
+truth. Output of ``STEPS=6000 python docs/experiments/smooth_noise.py 0 0``, ``... 0.05 2`` and
+``... 0.0375 2``: ``smooth_noise_6000.log``.
 """
 
 import json
+import os
 import sys
 import time
 
@@ -68,7 +74,7 @@ for sigma_px in (float(s) for s in sys.argv[2:]):
     t0 = time.time()
     tr, _ = noisy_views(train_items, sd, sigma_px, 0)
     va, err = noisy_views(val_items, sd, sigma_px, 1)
-    _, hist = fit_refiner(tr["inputs"], tr["occupancy"], 2000,
+    _, hist = fit_refiner(tr["inputs"], tr["occupancy"], int(os.environ.get("STEPS", "2000")),
                           val=(va["inputs"], va["occupancy"]))
     print(json.dumps({"sd": sd, "blur_sigma_px": sigma_px, "coord_error": round(err, 4),
                       **hist[-1], "seconds": round(time.time() - t0)}), flush=True)
