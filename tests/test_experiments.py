@@ -23,7 +23,7 @@ def test_ground_truth_volumes_and_refinement():
     assert raw.shape == (2,) and (raw >= 0).all() and (raw <= 1).all()
     model, losses = ex.train_refinement(vols["inputs"], vols["occupancy"], steps=25,
                                         batch_size=2)
-    assert losses[-1] < losses[0]
+    assert sum(losses[-5:]) < sum(losses[:5])  # the mean of the last 5 steps against the first 5
     assert ex.refined_iou(model, vols["inputs"], vols["occupancy"]).shape == (2,)
 
 
@@ -35,4 +35,4 @@ def test_train_renderer_loss_falls():
     images = torch.rand(2, 3, 3, 16, 16) * 0.2 + 0.7
     renderer, losses = ex.train_renderer(vol, K, cams, images, steps=15, ray_grid=8,
                                          depth_samples=8, decoder_width=8)
-    assert losses[-1] < losses[0]
+    assert sum(losses[-5:]) < sum(losses[:5])  # the mean of the last 5 steps against the first 5

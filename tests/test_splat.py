@@ -330,7 +330,8 @@ def test_aggregate_is_the_weighted_mean_and_order_free():
     assert v_bar.shape == (2, 3, 4, 4, 4) and w_bar.shape == (2, 1, 4, 4, 4)
     torch.testing.assert_close(w_bar, w.sum(1))
     seen = w_bar[:, 0] > S.EPS
-    torch.testing.assert_close((v_bar * w_bar)[:, :, seen[0]][0], v.sum(1)[0][:, seen[0]])
+    for b in range(2):  # V_bar * W_bar = sum_k V_k wherever any view has weight
+        torch.testing.assert_close((v_bar * w_bar)[b][:, seen[b]], v.sum(1)[b][:, seen[b]])
     perm = torch.tensor([3, 0, 4, 2, 1])
     v_p, w_p = aggregate(v[:, perm], w[:, perm])
     torch.testing.assert_close(v_p, v_bar, atol=1e-6, rtol=0)

@@ -18,7 +18,11 @@ from mva_tutorial.symmetry import (
     symmetry_matrices,
 )
 
-torch.manual_seed(0)
+
+@pytest.fixture(autouse=True)
+def _seed():
+    """Every test draws its random inputs from the same seed, whatever ran before it."""
+    torch.manual_seed(0)
 
 
 @pytest.mark.parametrize("sym", KNOWN_TYPES)

@@ -255,3 +255,27 @@ def test_loss_weights_are_applied_to_the_logged_loss(tmp_path):
     for r in steps:
         want = sum(w[k] * r[k] for k in w if k in r)
         assert r["loss"] == pytest.approx(want, rel=1e-5), r
+
+
+def test_validation_figures_equal_the_evaluation_on_the_same_objects():
+    """The logged val_iou / val_l1x100 are the evaluation's IoU and L1 x100 on the first
+    ``val_objects`` validation objects, and val_coord is L_c on them (single batch here)."""
+    from mva_tutorial import evaluate
+    from mva_tutorial.data import MVADataset
+    from mva_tutorial.methods import warmup_loss
+    from mva_tutorial.train import validate, validate_warmup
+
+    torch.manual_seed(0)
+    model = build_model("ours", "tiny")
+    val = MVADataset("val", 4, 5, config="tiny")
+    got = validate(model, val, "cpu", 3)
+    ref = evaluate.evaluate_model(model.eval(), val, limit=3)
+    assert got["val_iou"] == pytest.approx(sum(ref["iou"]) / 3, abs=1e-6)
+    assert got["val_l1x100"] == pytest.approx(sum(ref["l1x100"]) / 3, rel=1e-5)
+    warm = warmup_loss("ours", model)
+    got = validate_warmup(warm, val, "cpu", 3, batch_size=3)
+    batch = torch.utils.data.default_collate([val[i] for i in range(3)])
+    with torch.no_grad():
+        terms = warm(batch)
+    assert got["val_coord"] == pytest.approx(float(terms["coord"]), rel=1e-5)
+    assert got["val_spurious"] == pytest.approx(float(terms["spurious"]), rel=1e-5)
