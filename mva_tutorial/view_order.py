@@ -8,7 +8,8 @@ it to ``order_sensitivity.csv``.
 
 from __future__ import annotations
 
-import numpy as np
+import math
+
 import torch
 
 from .evaluate import _batches, iou
@@ -19,7 +20,7 @@ def view_orders(n_views: int, n_orders: int, seed: int = 0) -> list[list[int]]:
     (fewer when fewer exist: with 2 views there is one)."""
     g = torch.Generator().manual_seed(seed)
     ident = list(range(n_views))
-    possible = int(np.prod(range(1, n_views + 1))) - 1
+    possible = math.factorial(n_views) - 1
     out: list[list[int]] = []
     while len(out) < min(n_orders, possible):
         p = torch.randperm(n_views, generator=g).tolist()
