@@ -47,6 +47,25 @@ def real_batch():
     return torch.utils.data.default_collate([ds[i] for i in picks])
 
 
+def time_steps(method: str, batch: dict, steps: int, warmup: int = 2):
+    """A fresh model of ``method`` (seed 0) and Adam; ``warmup`` untimed training steps on
+    ``batch``, then ``steps`` timed ones. Returns ``(model, seconds of each timed step)``."""
+    torch.manual_seed(0)
+    model = build_model(method)
+    net = training_loss(method, model)  # the method's own terms
+    opt = torch.optim.Adam(model.parameters(), 1e-3)
+    times = []
+    for i in range(steps + warmup):
+        t0 = time.perf_counter()
+        loss = sum(net(batch).values())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if i >= warmup:
+            times.append(time.perf_counter() - t0)
+    return model, times
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=10)
@@ -57,20 +76,7 @@ def main() -> None:
     batch = real_batch()
     source = "small dataset" if batch is not None else "random tensors"
     batch = batch if batch is not None else random_batch()
-    torch.manual_seed(0)
-    model = build_model(args.method)
-    net = training_loss(args.method, model)  # the method's own terms
-    opt = torch.optim.Adam(model.parameters(), 1e-3)
-    times = []
-    for i in range(args.steps + 2):
-        t0 = time.perf_counter()
-        terms = net(batch)
-        loss = sum(terms.values())
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        if i >= 2:  # two warm-up steps
-            times.append(time.perf_counter() - t0)
+    model, times = time_steps(args.method, batch, args.steps)
     med = statistics.median(times)
     print(f"method={args.method} threads={args.threads} batch: 4 objects x 4 views, 64x64, "
           f"32^3, renderer on ({source})")

@@ -15,13 +15,14 @@ import time
 
 import torch
 import torch.nn.functional as F
+from probe_loop import warm_up
 from torch import nn
 
 from mva_tutorial import data
 from mva_tutorial.analysis import type_costs
 from mva_tutorial.methods import build_model, warmup_loss
 from mva_tutorial.models.unet2d import UNet2D, _groups
-from mva_tutorial.train import TrainConfig, _batches, _cosine, _first_views, validate_warmup
+from mva_tutorial.train import TrainConfig, _batches, validate_warmup
 
 
 class ContextUNet2D(UNet2D):
@@ -64,23 +65,18 @@ c = model.config
 model.encoder = ContextUNet2D(c.feat_channels, len(c.types), c.unet2d_widths)
 warm = warmup_loss("ours", model)
 print("params f_theta", sum(p.numel() for p in model.encoder.parameters()))
-opt = torch.optim.Adam(warm.parameters(), lr=1e-3)
-sched = torch.optim.lr_scheduler.LambdaLR(opt, _cosine(steps))
 batches = _batches(train_set, TrainConfig(), 1, 0, torch.Generator().manual_seed(0))
 t0 = time.time()
-for s in range(1, steps + 1):
-    terms = warm(_first_views(next(batches), 4))
-    loss = sum(terms.values())
-    opt.zero_grad()
-    loss.backward()
-    torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-    opt.step()
-    sched.step()
-    if s % 250 == 0 or s == steps:
-        v = validate_warmup(warm, val_set, "cpu", 65)
-        train = {k: float(x.detach()) for k, x in terms.items()}
-        print(json.dumps({"step": s, "sec_per_step": (time.time() - t0) / s, "train": train,
-                          **v}), flush=True)
+
+
+def check(step, terms):
+    v = validate_warmup(warm, val_set, "cpu", 65)
+    train = {k: float(x.detach()) for k, x in terms.items()}
+    print(json.dumps({"step": step, "sec_per_step": (time.time() - t0) / step, "train": train,
+                      **v}), flush=True)
+
+
+warm_up(model, warm, batches, steps, check)
 for sym, r in type_costs(model, [val_set[i] for i in range(len(val_set))]).items():
     print(sym, r["objects"], " ".join(
         f"{t}:{r['coord'][t]:.3f}+{r['spurious'][t]:.3f} p{r['prob'][t]:.2f}" for t in c.types))

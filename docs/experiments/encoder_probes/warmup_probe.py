@@ -15,10 +15,11 @@ import sys
 import time
 
 import torch
+from probe_loop import warm_up
 
 from mva_tutorial import data
 from mva_tutorial.methods import build_model, warmup_loss
-from mva_tutorial.train import TrainConfig, _batches, _cosine, _first_views, validate_warmup
+from mva_tutorial.train import TrainConfig, _batches, validate_warmup
 
 widths = tuple(int(x) for x in sys.argv[1].split(","))
 steps = int(sys.argv[2])
@@ -31,23 +32,18 @@ val_set = data.MVADataset("val", 4, 0, config="small")
 model = build_model(method, "default", unet2d_widths=widths)
 warm = warmup_loss(method, model)
 print("params f_theta", sum(p.numel() for p in model.encoder.parameters()))
-opt = torch.optim.Adam(warm.parameters(), lr=lr)
-sched = torch.optim.lr_scheduler.LambdaLR(opt, _cosine(steps))
 batches = _batches(train_set, TrainConfig(method=method), 1, 0, torch.Generator().manual_seed(0))
 t0 = time.time()
-for s in range(1, steps + 1):
-    terms = warm(_first_views(next(batches), 4))
-    loss = sum(terms.values())
-    opt.zero_grad()
-    loss.backward()
-    torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-    opt.step()
-    sched.step()
-    if s % 250 == 0 or s == steps:
-        v = validate_warmup(warm, val_set, "cpu", 65)
-        train = {k: float(x.detach()) for k, x in terms.items()}
-        print(json.dumps({"step": s, "sec_per_step": (time.time() - t0) / s, "train": train,
-                          **v}), flush=True)
+
+
+def check(step, terms):
+    v = validate_warmup(warm, val_set, "cpu", 65)
+    train = {k: float(x.detach()) for k, x in terms.items()}
+    print(json.dumps({"step": step, "sec_per_step": (time.time() - t0) / step, "train": train,
+                      **v}), flush=True)
+
+
+warm_up(model, warm, batches, steps, check, lr=lr)
 with torch.no_grad():  # where the probability goes, over the validation foreground
     shares, n = torch.zeros(len(model.config.types)), 0
     for i in range(0, 65, 4):

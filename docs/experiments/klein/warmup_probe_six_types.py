@@ -15,6 +15,7 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -22,7 +23,10 @@ import torch
 from mva_tutorial import data
 from mva_tutorial.analysis import axis_errors, type_costs, type_shares
 from mva_tutorial.methods import build_model, warmup_loss
-from mva_tutorial.train import TrainConfig, _batches, _cosine, _first_views, validate_warmup
+from mva_tutorial.train import TrainConfig, _batches, validate_warmup
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "encoder_probes"))
+from probe_loop import warm_up  # noqa: E402
 
 steps, types = int(sys.argv[1]), tuple(sys.argv[2].split(","))
 widths = tuple(int(w) for w in os.environ.get("WIDTHS", "16,32,64").split(","))
@@ -33,21 +37,16 @@ val_set = data.MVADataset("val", 4, 0, config="small")
 model = build_model("ours", "default", types=types, unet2d_widths=widths)
 print("f_theta widths", widths)
 warm = warmup_loss("ours", model)
-opt = torch.optim.Adam(warm.parameters(), lr=1e-3)
-sched = torch.optim.lr_scheduler.LambdaLR(opt, _cosine(steps))
 batches = _batches(train_set, TrainConfig(method="ours"), 1, 0, torch.Generator().manual_seed(0))
 t0 = time.time()
-for s in range(1, steps + 1):
-    terms = warm(_first_views(next(batches), 4))
-    loss = sum(terms.values())
-    opt.zero_grad()
-    loss.backward()
-    torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-    opt.step()
-    sched.step()
-    if s % 500 == 0 or s == steps:
-        v = validate_warmup(warm, val_set, "cpu", 65)
-        print(json.dumps({"step": s, "sec": round(time.time() - t0), **v}), flush=True)
+
+
+def check(step, terms):
+    v = validate_warmup(warm, val_set, "cpu", 65)
+    print(json.dumps({"step": step, "sec": round(time.time() - t0), **v}), flush=True)
+
+
+warm_up(model, warm, batches, steps, check, every=500)
 items = [val_set[i] for i in range(len(val_set))]
 for sym, r in type_costs(model, items).items():
     print(sym, r["objects"], " ".join(
