@@ -17,8 +17,8 @@ error over the object pixels and the validation IoU at each threshold. Output:
 
 ``STEPS=6000`` (an environment variable; default 2,000) trains the refinement longer, as
 ``refiner_capacity.py``'s ``long`` row does for the shipped lifting; ``sd`` 0 is exact ground
-truth. Output of ``STEPS=6000 python docs/experiments/smooth_noise.py 0 0``, ``... 0.05 2`` and
-``... 0.0375 2``: ``smooth_noise_6000.log``.
+truth. Output of ``STEPS=6000 python docs/experiments/smooth_noise.py 0 0``, ``... 0.05 2``,
+``... 0.0375 2`` and ``... 0.025 2``: ``smooth_noise_6000.log``.
 """
 
 import json
