@@ -1,7 +1,9 @@
 """Probe: would bfloat16 autocast make a training step of ``ours`` much faster on this CPU?
 (exploratory; docs/accuracy_gap.md, "Where the steps go matters most")
 
-    python docs/experiments/bf16_step_time.py   # bf16_step_time.log holds three runs
+    python docs/experiments/bf16_step_time.py
+
+(``bf16_step_time.log`` beside it: three invocations, concatenated under ``# run N`` headers.)
 
 This machine's cores have AMX and AVX-512 bf16 units, so convolutions in bfloat16 could be
 faster. Not in the package: here the forward of each convolutional network (UNet2D, UNet3D,

@@ -1,12 +1,13 @@
 """Probe: does a larger step size train the 3D stage faster? (exploratory; docs/accuracy_gap.md,
 "Which half limits the IoU")
 
-    python docs/experiments/refiner_lr.py "dict(steps=2000, lr=3e-3)"
+    python docs/experiments/refiner_lr.py "dict(steps=2000,lr=3e-3)"
 
 ``refiner_capacity.py``'s protocol, on the lifting it saved (``runs/own_lifting.pt``: the
 shipped ``ours``' 4-view lifting of the 455 training and 65 validation objects; run that script
 first), with the keyword arguments of ``ceiling.fit_refiner`` given on the command line, one
-row per argument. Its ``base`` row is ``dict(steps=2000)`` at the default ``lr=1e-3``.
+row per argument. ``refiner_capacity.py``'s ``base`` row is ``dict(steps=2000)`` at the default
+``lr=1e-3``.
 Output: ``refiner_lr.log`` (written by this code, with the lifting read from ``/work/scratch``
 instead of ``runs/``; a second row, ``lr=1e-2``, was stopped unfinished).
 """
