@@ -23,20 +23,10 @@ from mva_tutorial import data
 from mva_tutorial.ceiling import fit_refiner, model_volumes, threshold_ious
 from mva_tutorial.pretrained import load_pretrained
 
-torch.set_num_threads(2)
-model = load_pretrained("ours").float()
-tr_set = data.MVADataset("train", 4, 0, config="small")
-va_set = data.MVADataset("val", 4, 0, config="small")
-t0 = time.time()
-with torch.no_grad():
-    tr = model_volumes(model, [tr_set[i] for i in range(len(tr_set))])
-    va = model_volumes(model, [va_set[i] for i in range(len(va_set))])
-print("volumes", time.time() - t0, tr["inputs"].shape, flush=True)
-Path("runs").mkdir(exist_ok=True)
-torch.save({"tr": tr, "va": va}, "runs/own_lifting.pt")
-runs = [("base", dict(steps=2000)), ("wide", dict(steps=2000, widths=(32, 64, 128), channels=32)),
-        ("long", dict(steps=6000)), ("deep", dict(steps=2000, widths=(16, 32, 64, 128)))]
-for tag, kw in runs:
+
+def fit_row(tag: str, kw: dict, tr: dict, va: dict) -> None:
+    """Fit one refinement (``ceiling.fit_refiner(**kw)``) on the lifting ``tr``, score it on
+    ``va`` and on the first 130 training objects, and print the row as one JSON line."""
     t0 = time.time()
     ref, hist = fit_refiner(tr["inputs"], tr["occupancy"], val=(va["inputs"], va["occupancy"]),
                             eval_every=1000, **kw)
@@ -44,3 +34,22 @@ for tag, kw in runs:
     print(json.dumps({"tag": tag, "min": (time.time() - t0) / 60, "val": hist[-1],
                       "train130": tri,
                       "hist": [(h["step"], max(h["iou"].values())) for h in hist]}), flush=True)
+
+
+if __name__ == "__main__":
+    torch.set_num_threads(2)
+    model = load_pretrained("ours").float()
+    tr_set = data.MVADataset("train", 4, 0, config="small")
+    va_set = data.MVADataset("val", 4, 0, config="small")
+    t0 = time.time()
+    with torch.no_grad():
+        tr = model_volumes(model, [tr_set[i] for i in range(len(tr_set))])
+        va = model_volumes(model, [va_set[i] for i in range(len(va_set))])
+    print("volumes", time.time() - t0, tr["inputs"].shape, flush=True)
+    Path("runs").mkdir(exist_ok=True)
+    torch.save({"tr": tr, "va": va}, "runs/own_lifting.pt")
+    runs = [("base", dict(steps=2000)),
+            ("wide", dict(steps=2000, widths=(32, 64, 128), channels=32)),
+            ("long", dict(steps=6000)), ("deep", dict(steps=2000, widths=(16, 32, 64, 128)))]
+    for tag, kw in runs:
+        fit_row(tag, kw, tr, va)

@@ -13,24 +13,14 @@ instead of ``runs/``; a second row, ``lr=1e-2``, was stopped unfinished).
 """
 
 import ast
-import json
 import sys
-import time
 
 import torch
-
-from mva_tutorial.ceiling import fit_refiner, threshold_ious
+from refiner_capacity import fit_row
 
 torch.set_num_threads(2)
 saved = torch.load("runs/own_lifting.pt", weights_only=True)
-tr, va = saved["tr"], saved["va"]
 for arg in sys.argv[1:]:
     call = ast.parse(arg, mode="eval").body
     kw = {k.arg: ast.literal_eval(k.value) for k in call.keywords}  # dict(steps=..., lr=...)
-    t0 = time.time()
-    ref, hist = fit_refiner(tr["inputs"], tr["occupancy"], val=(va["inputs"], va["occupancy"]),
-                            eval_every=1000, **kw)
-    tri = threshold_ious(ref, tr["inputs"][:130], tr["occupancy"][:130])
-    print(json.dumps({"tag": arg, "min": (time.time() - t0) / 60, "val": hist[-1],
-                      "train130": tri,
-                      "hist": [(h["step"], max(h["iou"].values())) for h in hist]}), flush=True)
+    fit_row(arg, kw, saved["tr"], saved["va"])
