@@ -9,6 +9,7 @@ what was received, instead of a traceback from deep inside torch.
 from __future__ import annotations
 
 import contextlib
+import numbers
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -164,6 +165,35 @@ def check_mask(mask: torch.Tensor, name: str = "mask") -> None:
     if lo < 0 or hi > 1:
         raise ValueError(f"{name} values must lie in [0, 1] (1 on the object), got {lo:g} to "
                          f"{hi:g}; for an 8-bit mask pass mask > 0 (a bool mask)")
+
+
+def check_positive_int(value, name: str, minimum: int = 1, maximum: int | None = None) -> int:
+    """``value`` as an ``int`` in ``[minimum, maximum]``: a Python or numpy integer, never a
+    ``bool`` (``True`` is not a count). ``TypeError`` for another type, ``ValueError`` for an
+    integer out of range; both name the argument. The one "positive int" check of the package.
+
+    >>> check_positive_int(32, "resolution")
+    32
+    >>> check_positive_int(0, "views", maximum=5)
+    Traceback (most recent call last):
+    ...
+    ValueError: views must be an int in [1, 5], got 0
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__} {value!r}")
+    if value < minimum or (maximum is not None and value > maximum):
+        span = f">= {minimum}" if maximum is None else f"an int in [{minimum}, {maximum}]"
+        raise ValueError(f"{name} must be {span}, got {value}")
+    return int(value)
+
+
+def check_resolution(resolution, name: str = "resolution") -> int:
+    """A grid or image resolution: :func:`check_positive_int` with ``minimum=1``.
+
+    >>> check_resolution(16)
+    16
+    """
+    return check_positive_int(resolution, name)
 
 
 def umask_mode() -> int:

@@ -23,13 +23,22 @@ def to_grid_sample_coords(points: torch.Tensor) -> torch.Tensor:
     return 2.0 * points.flip(-1)
 
 
+def cell_centers_1d(resolution: int, dtype=torch.float32, device=None) -> torch.Tensor:
+    """Cell centres along one axis, ``(R,)``: ``-0.5 + (i + 0.5) / R`` (the one copy of it).
+
+    >>> cell_centers_1d(4).tolist()
+    [-0.375, -0.125, 0.125, 0.375]
+    """
+    return -0.5 + (torch.arange(resolution, dtype=dtype, device=device) + 0.5) / resolution
+
+
 def cell_centers_torch(resolution: int, dtype=torch.float32, device=None) -> torch.Tensor:
     """Cell centres of the grid, ``(R, R, R, 3)``, indexed ``[i, j, k]`` = (x, y, z).
 
     >>> cell_centers_torch(4)[0, 1, 3].tolist()  # -0.5 + (i + 0.5) / R per axis
     [-0.375, -0.125, 0.375]
     """
-    c = -0.5 + (torch.arange(resolution, dtype=dtype, device=device) + 0.5) / resolution
+    c = cell_centers_1d(resolution, dtype, device)
     return torch.stack(torch.meshgrid(c, c, c, indexing="ij"), dim=-1)
 
 
