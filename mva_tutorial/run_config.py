@@ -1,22 +1,146 @@
 """What a training run is: :class:`TrainConfig` (one run's settings), the named presets
-:data:`RUN_CONFIGS` (``reduced``: the shipped CPU recipe; ``tiny``: a seconds-long smoke run)
-and :func:`check_train_views`. :mod:`mva_tutorial.train` runs them.
+(:class:`Preset`, :data:`PRESETS`: ``reduced``, the shipped CPU recipe, and ``tiny``, a
+seconds-long smoke run) and :func:`check_train_views`. :mod:`mva_tutorial.train` runs them.
+
+One vocabulary names a run and its data on every command line: :func:`preset` resolves a
+preset name or alias (``small`` is ``reduced``), :meth:`TrainConfig.from_preset` expands a
+preset into a run and :func:`dataset_config` gives the dataset a preset or dataset name means,
+so ``--config small``, ``--config reduced`` and ``--config tiny`` name the same data in
+``train``, ``evaluate`` and ``data``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+import types
+from collections.abc import Mapping
+
+from ._validate import check_positive_int
+from .data import CONFIGS as DATASET_CONFIGS
+from .data import DatasetConfig
 
 PRETRAIN_STEPS = 5000  # warm-up steps of the per-pixel networks at --config reduced
 
-RUN_CONFIGS = {
-    # name: dataset config, model size, warm-up and joint steps, batch, validation cadence
-    "reduced": dict(dataset="small", model="default", pretrain_steps=PRETRAIN_STEPS, steps=2000,
-                    batch_size=4, val_every=250, val_objects=65, lr=1e-3),
-    "tiny": dict(dataset="tiny", model="tiny", pretrain_steps=10, steps=20, batch_size=2,
-                 val_every=10, val_objects=8, lr=1e-3),
+MODEL_SIZES = ("default", "tiny")  # the sizes mva_tutorial.methods.model_config takes
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """A named recipe: which data, which model size, how many steps at which batch and rate.
+
+    ``dataset`` is a key of the dataset configs (``"tiny"`` or ``"small"``), ``model`` the
+    size :func:`mva_tutorial.methods.model_config` takes (``"default"`` or ``"tiny"``).
+    ``p["steps"]`` reads a field like ``p.steps`` does.
+
+    >>> Preset("demo", "tiny", "tiny", 0, 5, 2, 5, 4, 1e-3).steps
+    5
+    >>> Preset("demo", "huge", "tiny", 0, 5, 2, 5, 4, 1e-3)
+    Traceback (most recent call last):
+    ...
+    ValueError: Preset.dataset must be one of ['small', 'tiny'], got 'huge'
+    """
+
+    name: str
+    dataset: str
+    model: str
+    pretrain_steps: int
+    steps: int
+    batch_size: int
+    val_every: int
+    val_objects: int
+    lr: float
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"Preset.name must be a non-empty str, got {self.name!r}")
+        if self.dataset not in DATASET_CONFIGS:
+            raise ValueError(f"Preset.dataset must be one of {sorted(DATASET_CONFIGS)}, got "
+                             f"{self.dataset!r}")
+        if self.model not in MODEL_SIZES:
+            raise ValueError(f"Preset.model must be one of {list(MODEL_SIZES)}, got "
+                             f"{self.model!r}")
+        check_positive_int(self.pretrain_steps, "Preset.pretrain_steps", minimum=0)
+        for field in ("steps", "batch_size", "val_every", "val_objects"):
+            check_positive_int(getattr(self, field), f"Preset.{field}")
+        lr = self.lr
+        if isinstance(lr, bool) or not isinstance(lr, numbers.Real) or not 0 < lr < math.inf:
+            raise ValueError(f"Preset.lr must be a positive finite number, got {lr!r}")
+
+    def __getitem__(self, field: str):
+        if field not in _PRESET_FIELDS:
+            raise KeyError(field)
+        return getattr(self, field)
+
+
+_PRESET_FIELDS = frozenset(f.name for f in dataclasses.fields(Preset))
+
+PRESETS: dict[str, Preset] = {
+    "reduced": Preset("reduced", dataset="small", model="default",
+                      pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
+                      val_objects=65, lr=1e-3),
+    "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
+                   batch_size=2, val_every=10, val_objects=8, lr=1e-3),
 }
+PRESET_ALIASES: dict[str, str] = {"small": "reduced"}  # alias -> preset name
+
+RUN_CONFIGS: Mapping[str, Preset] = types.MappingProxyType(PRESETS)  # read-only view
+
+
+def preset_names() -> list[str]:
+    """Every name :func:`preset` accepts (presets and aliases), sorted: the ``--config``
+    choices of the command lines.
+
+    >>> preset_names()
+    ['reduced', 'small', 'tiny']
+    """
+    return sorted({*PRESETS, *PRESET_ALIASES})
+
+
+def preset(name: str | Preset) -> Preset:
+    """The :class:`Preset` a name or alias means (a :class:`Preset` is returned as it is).
+
+    >>> preset("small") is preset("reduced") is PRESETS["reduced"]
+    True
+    >>> preset("tiny").steps
+    20
+    >>> preset("huge")
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown config 'huge'; choose one of ['reduced', 'small', 'tiny']
+    """
+    if isinstance(name, Preset):
+        return name
+    key = PRESET_ALIASES.get(name, name) if isinstance(name, str) else name
+    if not isinstance(key, str) or key not in PRESETS:
+        raise ValueError(f"unknown config {name!r}; choose one of {preset_names()}")
+    return PRESETS[key]
+
+
+def dataset_config(name: str | Preset | DatasetConfig) -> DatasetConfig:
+    """The :class:`~mva_tutorial.data.DatasetConfig` a preset or dataset name means: the
+    preset's dataset for a preset name or alias, else the dataset config of that name.
+
+    >>> dataset_config("reduced").name, dataset_config("small").name
+    ('small', 'small')
+    >>> dataset_config("tiny") is dataset_config(preset("tiny"))
+    True
+    >>> dataset_config("huge")
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown config 'huge'; choose one of ['reduced', 'small', 'tiny']
+    """
+    if isinstance(name, DatasetConfig):
+        return name
+    if isinstance(name, Preset):
+        return DATASET_CONFIGS[name.dataset]
+    if isinstance(name, str) and (name in PRESETS or name in PRESET_ALIASES):
+        return DATASET_CONFIGS[preset(name).dataset]
+    if isinstance(name, str) and name in DATASET_CONFIGS:
+        return DATASET_CONFIGS[name]
+    names = sorted({*preset_names(), *DATASET_CONFIGS})
+    raise ValueError(f"unknown config {name!r}; choose one of {names}")
 
 
 @dataclasses.dataclass
@@ -37,6 +161,29 @@ class TrainConfig:
     weights: dict | None = None  # loss term -> weight; None: the method's defaults
     types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
     fast: bool = True  # the fast path (mva_tutorial.fast.fast_step); --no-fast: the plain one
+
+    @classmethod
+    def from_preset(cls, name: str | Preset = "reduced", **overrides) -> TrainConfig:
+        """The run a preset (name, alias or :class:`Preset`) describes, with ``overrides``
+        (any other field, e.g. ``method``, ``seed``, ``steps``) applied; ``config`` is the
+        preset's canonical name. The one expansion of a preset into a run.
+
+        >>> c = TrainConfig.from_preset("small", method="dnp", steps=7)
+        >>> c.config, c.method, c.steps, c.pretrain_steps, c.batch_size
+        ('reduced', 'dnp', 7, 5000, 4)
+        >>> TrainConfig.from_preset("tiny", config="reduced")
+        Traceback (most recent call last):
+        ...
+        TypeError: from_preset takes the config from the preset; pass another preset name
+        """
+        if "config" in overrides:
+            raise TypeError("from_preset takes the config from the preset; pass another preset "
+                            "name")
+        p = preset(name)
+        fields = dict(config=p.name, steps=p.steps, pretrain_steps=p.pretrain_steps,
+                      batch_size=p.batch_size, lr=p.lr, val_every=p.val_every,
+                      val_objects=p.val_objects)
+        return cls(**{**fields, **overrides})
 
 
 def check_train_views(views) -> tuple[int, int]:
