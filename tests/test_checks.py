@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial import _checks_guard, camera, capstone, checks
+from mva_tutorial import camera, capstone, checks
 from mva_tutorial.evaluate import iou
 from mva_tutorial.grid import sample_distance_field
 from mva_tutorial.models.heads import occupancy_loss
@@ -22,7 +22,7 @@ torch.set_num_threads(1)
 def no_guard(monkeypatch):
     """These tests compare the checkers with the package's own code, which the guard refuses
     while a checker runs (tests/test_grading.py tests the guard)."""
-    monkeypatch.setattr(_checks_guard, "FORBIDDEN", {})
+    monkeypatch.setattr(checks.guard, "FORBIDDEN", {})
 
 
 def ref_threshold_iou(vp, vg, tp, tg, ts):

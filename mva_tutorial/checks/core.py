@@ -1,6 +1,8 @@
-"""Machinery shared by the exercise checkers of :mod:`mva_tutorial.checks`.
+"""Machinery shared by the exercise checkers of :mod:`mva_tutorial.checks`: the failure type,
+the known-mistake hints, the comparison and the messages.
 
-A checker calls the student's function on a list of named cases, compares each result with
+A checker calls the student's function on a list of named cases (:func:`.guard.call`, under
+the guard), compares each result with
 the package's implementation, and either prints one ``"check_x: passed (...)"`` line or raises
 :class:`CheckFailed` (an ``AssertionError``, so nbgrader and pytest treat it as a failed test)
 whose message names the case, the first entry that differs (expected against got) and, when
@@ -69,46 +71,6 @@ def describe(args: Sequence, names: Sequence[str]) -> str:
 def clone_args(args: Sequence) -> list:
     """Copies of the tensors, so a function that writes into its inputs cannot fool a check."""
     return [a.clone() if isinstance(a, torch.Tensor) else a for a in args]
-
-
-def call(check: str, fn: Callable, args: Sequence, case: str, names: Sequence[str]):
-    """``fn(*args)``, turning NotImplementedError and crashes into a readable CheckFailed."""
-    if not callable(fn):
-        raise CheckFailed(f"{check}: expected your function, got {type(fn).__name__} {fn!r}")
-    fname = getattr(fn, "__name__", "your function")
-    from ._checks_guard import forbid
-
-    used: list[str] = []
-    try:
-        with forbid(check.removeprefix("check_"), fn) as used:
-            result = fn(*clone_args(args))
-    except NotImplementedError:
-        if used:
-            raise _reference_used(check, fname, used) from None
-        raise CheckFailed(
-            f"{check}: {fname} is not implemented yet (it raised NotImplementedError). Replace "
-            "the lines `# YOUR CODE HERE` and `raise NotImplementedError()` in the exercise "
-            "cell by your code, run that cell, then run this one again."
-        ) from None
-    except BaseException as exc:
-        if used:
-            raise _reference_used(check, fname, used) from None
-        if isinstance(exc, CheckFailed) or not isinstance(exc, Exception):
-            raise
-        raise CheckFailed(
-            f"{check}: {fname} raised {type(exc).__name__} on case '{case}' "
-            f"({describe(args, names)}): {exc}"
-        ) from exc
-    if used:  # the student caught the error and went on
-        raise _reference_used(check, fname, used)
-    return result
-
-
-def _reference_used(check: str, fname: str, used: list[str]) -> CheckFailed:
-    return CheckFailed(
-        f"{check}: {fname} calls {used[0]}, the package's answer to this exercise (or a "
-        "library function the exercise asks you to write yourself): use your own "
-        "implementation")
 
 
 def as_tensor(check: str, what: str, got, case: str) -> torch.Tensor:

@@ -8,10 +8,12 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from ._checks_core import HIDDEN_SEED, CheckFailed, Mistake, call, compare, describe, passed, unpack
-from .metrics import THRESHOLDS, iou
-from .models.renderer import composite
-from .splat import EPS, aggregate, cell_weights
+from ..grid import cell_centers_1d
+from ..metrics import THRESHOLDS, iou
+from ..models.renderer import composite
+from ..splat import EPS, aggregate, cell_weights
+from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed, unpack
+from .guard import call
 
 
 def _hats_to_weights(points: torch.Tensor, centres: torch.Tensor, r: float, combine=None):
@@ -28,11 +30,10 @@ def check_cell_weights(fn: Callable, hidden: bool = False) -> None:
     ``prod_d max(0, 1 - R |x_d - c_d|)``, against :func:`splat.cell_weights`."""
     check = "check_cell_weights"
     g = torch.Generator().manual_seed(4 + HIDDEN_SEED * hidden)
-    centre = lambda i, r: -0.5 + (i + 0.5) / r  # noqa: E731
-    lo, hi = centre(0, 5), centre(4, 5)
+    lo, hi = cell_centers_1d(5, torch.float64)[[0, 4]]
     cases = [
-        ("a point on a cell centre", torch.tensor([[[centre(1, 4), centre(2, 4), centre(0, 4)]]],
-                                                  dtype=torch.float64), 4, True),
+        ("a point on a cell centre", cell_centers_1d(4, torch.float64)[[1, 2, 0]].reshape(1, 1, 3),
+         4, True),
         ("one point", torch.tensor([[[0.05, -0.2, 0.31]]], dtype=torch.float64), 4, True),
         ("random points inside, (2, 5, 3)",
          torch.rand(2, 5, 3, generator=g, dtype=torch.float64) * (hi - lo) + lo, 5, True),
@@ -45,7 +46,7 @@ def check_cell_weights(fn: Callable, hidden: bool = False) -> None:
         got = call(check, fn, (p, r), case, names)
         exp = cell_weights(p, r)
         pd = p.double()
-        c = torch.arange(r, dtype=torch.float64)
+        c, centres = torch.arange(r, dtype=torch.float64), cell_centers_1d(r, torch.float64)
         mistakes = [Mistake("wrong axis order: entry [b, n, i, j, k] is the cell i along x, "
                             "j along y, k along z", wrong=exp.permute(0, 1, *perm))
                     for perm in itertools.permutations((2, 3, 4)) if perm != (2, 3, 4)]
@@ -53,9 +54,9 @@ def check_cell_weights(fn: Callable, hidden: bool = False) -> None:
             Mistake("cell i is centred at -0.5 + (i + 0.5) / R, not at -0.5 + i / R",
                     wrong=_hats_to_weights(pd, -0.5 + c / r, r)),
             Mistake("the hat is max(0, 1 - R |x - c|): multiply the distance by R",
-                    wrong=_hats_to_weights(pd, -0.5 + (c + 0.5) / r, 1.0)),
+                    wrong=_hats_to_weights(pd, centres, 1.0)),
             Mistake("the 3D weight is the product of the three 1D hats, not their sum",
-                    wrong=_hats_to_weights(pd, -0.5 + (c + 0.5) / r, r, "sum")),
+                    wrong=_hats_to_weights(pd, centres, r, "sum")),
             Mistake("clamp each 1D hat at 0 (max(0, ...)): weights are never negative",
                     test=lambda x: bool(x.min() < -1e-9)),
         ]

@@ -7,9 +7,10 @@ from collections.abc import Callable
 
 import torch
 
-from ._checks_core import HIDDEN_SEED, CheckFailed, Mistake, call, compare, describe, passed
-from .grid import sample_distance_field
-from .symmetry import TYPES, closure, coord_loss, min_closure_distance, spurious_loss
+from ..grid import sample_distance_field
+from ..symmetry import TYPES, closure, coord_loss, min_closure_distance, spurious_loss
+from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed
+from .guard import call
 
 
 def _rotations(points: torch.Tensor, angles) -> torch.Tensor:

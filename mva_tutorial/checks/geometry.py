@@ -7,19 +7,11 @@ from collections.abc import Callable
 
 import torch
 
-from . import camera
-from ._checks_core import (
-    HIDDEN_SEED,
-    CheckFailed,
-    Mistake,
-    call,
-    compare,
-    describe,
-    passed,
-    unpack,
-)
-from .models.renderer import ray_depths, ray_points
-from .splat import aggregate, lift
+from .. import camera
+from ..models.renderer import ray_depths, ray_points
+from ..splat import aggregate, lift
+from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed, unpack
+from .guard import call
 
 
 def _cameras(g: torch.Generator, n: int, image_size: int, dtype=torch.float64):

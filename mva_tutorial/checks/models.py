@@ -7,20 +7,13 @@ from collections.abc import Callable
 
 import torch
 
-from ._checks_core import (
-    HIDDEN_SEED,
-    CheckFailed,
-    Mistake,
-    call,
-    compare,
-    describe,
-    passed,
-    unpack,
-)
-from .capstone import JOINT_TERMS, joint_objective
-from .models.heads import OccupancyHead, occupancy_loss
-from .splat import lift, splat_points
-from .symmetry import TYPES, closure
+from ..capstone import JOINT_TERMS, joint_objective
+from ..grid import cell_centers_1d
+from ..models.heads import OccupancyHead, occupancy_loss
+from ..splat import lift, splat_points
+from ..symmetry import TYPES, closure
+from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed, unpack
+from .guard import call
 
 
 def _lift_inputs(g: torch.Generator, b: int, k: int, types, c: int, h: int, dtype=torch.float64):
@@ -178,7 +171,7 @@ def _joint_case(g: torch.Generator, b: int, k: int, v: int, h: int, r: int):
     out = {"coords": coords, "probs": probs,
            "occupancy_logits": torch.randn(b, 1, r, r, r, generator=g, dtype=torch.float64)}
     mask = torch.rand(b, k, 1, h, h, generator=g) < 0.6
-    c = -0.5 + (torch.arange(r, dtype=torch.float64) + 0.5) / r
+    c = cell_centers_1d(r, torch.float64)
     rad = torch.stack(torch.meshgrid(c, c, c, indexing="ij"), -1).norm(dim=-1)
     batch = {"rgb": torch.rand(b, k, 3, h, h, generator=g), "mask": mask,
              "nocs": torch.rand(b, k, 3, h, h, generator=g, dtype=torch.float64),

@@ -41,27 +41,27 @@ then raise "use your own implementation".
 
 from __future__ import annotations
 
-from ._checks_core import CheckFailed
-from ._checks_geometry import (
+from .core import CheckFailed
+from .geometry import (
     check_dnp_lift,
     check_nocs_from_depth,
     check_project_points,
     check_ray_points,
 )
-from ._checks_guard import FORBIDDEN, forbid
-from ._checks_models import (
+from .guard import FORBIDDEN, forbid
+from .models import (
     check_joint_loss,
     check_lift,
     check_occupancy_head,
     check_occupancy_loss,
 )
-from ._checks_symmetry import (
+from .symmetry import (
     check_closure,
     check_cont_distance,
     check_coord_loss,
     check_spurious_loss,
 )
-from ._checks_volume import (
+from .volume import (
     check_aggregate,
     check_cell_weights,
     check_composite,

@@ -6,7 +6,9 @@ each of them, wherever the student could reach it (the module's attribute, every
 ``mva_tutorial`` module that re-exports it, and the globals of the student's function), for a
 stand-in that records the call and raises :class:`ReferenceUsed` ("use your own
 implementation"); everything is restored when the call returns. The checkers compute their
-expected values outside the guard, so only the student's code is refused.
+expected values outside the guard, so only the student's code is refused: they call the
+student's function through :func:`call`, which runs it under :func:`forbid` and turns a
+``NotImplementedError``, a crash or a forbidden call into a readable :class:`.core.CheckFailed`.
 """
 
 from __future__ import annotations
@@ -14,9 +16,9 @@ from __future__ import annotations
 import contextlib
 import importlib
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 
-from ._checks_core import CheckFailed
+from .core import CheckFailed, clone_args, describe
 
 _SOFTMAX = ("torch:softmax", "torch:log_softmax", "torch.nn.functional:softmax",
             "torch.nn.functional:log_softmax", "torch:Tensor.softmax", "torch:Tensor.log_softmax",
@@ -120,3 +122,41 @@ def forbid(exercise: str, fn: Callable | None = None) -> Iterator[list[str]]:
                 owner[attr] = original
             else:
                 setattr(owner, attr, original)
+
+
+def call(check: str, fn: Callable, args: Sequence, case: str, names: Sequence[str]):
+    """``fn(*args)``, turning NotImplementedError and crashes into a readable CheckFailed."""
+    if not callable(fn):
+        raise CheckFailed(f"{check}: expected your function, got {type(fn).__name__} {fn!r}")
+    fname = getattr(fn, "__name__", "your function")
+    used: list[str] = []
+    try:
+        with forbid(check.removeprefix("check_"), fn) as used:
+            result = fn(*clone_args(args))
+    except NotImplementedError:
+        if used:
+            raise _reference_used(check, fname, used) from None
+        raise CheckFailed(
+            f"{check}: {fname} is not implemented yet (it raised NotImplementedError). Replace "
+            "the lines `# YOUR CODE HERE` and `raise NotImplementedError()` in the exercise "
+            "cell by your code, run that cell, then run this one again."
+        ) from None
+    except BaseException as exc:
+        if used:
+            raise _reference_used(check, fname, used) from None
+        if isinstance(exc, CheckFailed) or not isinstance(exc, Exception):
+            raise
+        raise CheckFailed(
+            f"{check}: {fname} raised {type(exc).__name__} on case '{case}' "
+            f"({describe(args, names)}): {exc}"
+        ) from exc
+    if used:  # the student caught the error and went on
+        raise _reference_used(check, fname, used)
+    return result
+
+
+def _reference_used(check: str, fname: str, used: list[str]) -> CheckFailed:
+    return CheckFailed(
+        f"{check}: {fname} calls {used[0]}, the package's answer to this exercise (or a "
+        "library function the exercise asks you to write yourself): use your own "
+        "implementation")
