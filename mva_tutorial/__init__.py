@@ -15,7 +15,9 @@ Modules (see DESIGN.md for the conventions):
 ``mva_tutorial.load_pretrained(name)`` loads a shipped checkpoint.
 """
 
-__version__ = "0.1.0"
+from .version import __version__
+
+__all__ = ["__version__", "load_pretrained"]
 
 
 def __getattr__(name: str):

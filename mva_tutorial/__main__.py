@@ -19,8 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import __version__
 from .paths import cache_dir, checkpoint_dir
+from .version import __version__
 
 
 def status() -> dict:

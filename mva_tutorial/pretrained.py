@@ -1,10 +1,17 @@
-"""Saving and loading checkpoints; :func:`load_pretrained` for the shipped ones.
+"""Saving and loading checkpoints; :func:`load_pretrained` for the shipped ones; the files of a
+training run (:func:`run_files`, :func:`check_out_folder`) and its resume file.
 
 A checkpoint is data, never code: it holds only tensors, numbers, strings, lists and dicts, and
 is always loaded with ``torch.load(..., weights_only=True)``. Every checkpoint of the current
 format carries ``sha256``, a digest over its weights *and* every other field (method, model
 config, threshold, training config, step): :func:`load_checkpoint` refuses a file whose digest
 is missing or does not match, so a flipped byte in the weights or an edited config never loads.
+
+A run of ``train`` writes into its ``--out`` the files of :func:`run_files`; its resume file
+``<out>/<method>_last.pt`` (:func:`save_resume`, :func:`load_resume`) holds the float32 weights,
+the optimisers' and schedulers' states, the step and the model config, is written atomically (an
+interrupted save never truncates the previous one) and is read back with an error that says what
+is wrong with it and what to do.
 
 Command line (adds the digest to a checkpoint of format 1, after checking its weights' own
 digest where it has one)::
@@ -23,13 +30,15 @@ import sys
 from pathlib import Path
 
 import torch
+from torch import nn
 
-from . import __version__
 from ._validate import atomic_write
 from .paths import checkpoint_dir
+from .version import __version__
 
 CHECKPOINT_FORMAT = 2
 DIGEST_KEY = "sha256"
+RESUME_REQUIRED = ("optimizer", "scheduler")  # the warm-up stage's states are optional
 
 
 def _minor(version: str) -> str:
@@ -214,9 +223,80 @@ def load_pretrained(name: str, device: str | torch.device = "cpu") -> torch.nn.M
     if not path.exists():
         have = sorted(p.stem for p in checkpoint_dir().glob("*.pt"))
         raise FileNotFoundError(f"no shipped checkpoint {name!r} (have: {have}); train one with "
-                                f"python -m mva_tutorial.train --method {name} --config reduced "
-                                "--out data_small/checkpoints")
+                                f"{train_command(name)}")
     return load_checkpoint(path, device)[0]
+
+
+def train_command(method: str, out: str = "data_small/checkpoints") -> str:
+    """The command that trains ``method``'s checkpoint at reduced scale into ``out``.
+
+    >>> train_command("dnp")
+    'python -m mva_tutorial.train --method dnp --config reduced --out data_small/checkpoints'
+    """
+    return f"python -m mva_tutorial.train --method {method} --config reduced --out {out}"
+
+
+def save_resume(path: str | os.PathLike, model: nn.Module, states: dict, step: int) -> Path:
+    """Write ``model``, ``states`` (name -> optimiser or scheduler) and ``step`` to ``path``."""
+    return atomic_torch_save({"model": model.state_dict(), "step": int(step),
+                              "model_config": model.config.to_dict(),
+                              **{k: v.state_dict() for k, v in states.items()}}, path)
+
+
+def load_resume(path: str | os.PathLike, model: nn.Module, states: dict, device,
+                run: str) -> int:
+    """Load the file into ``model`` and ``states`` and return its step; ``ValueError`` for a
+    file that does not load, or that another config or method (``run`` names ours) wrote."""
+    path = Path(path)
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except Exception as e:  # noqa: BLE001 - re-raised with the reason
+        raise ValueError(f"{path} is not a loadable resume file ({type(e).__name__}: {e}); "
+                         "delete it to start again, or pick another --out") from e
+    saved, now = state.get("model_config"), model.config.to_dict()
+    changed = sorted(k for k in set(saved or {}) | set(now) if k != "threshold"
+                     and (saved or now).get(k) != now.get(k))
+    if changed:
+        raise ValueError(f"{path} was written for another model config (differs in {changed}); "
+                         "delete it or pick another --out")
+    try:
+        model.load_state_dict(state["model"])
+        for name, obj in states.items():
+            if name in RESUME_REQUIRED or name in state:
+                obj.load_state_dict(state[name])
+        return int(state["step"])
+    except (KeyError, RuntimeError, ValueError) as e:
+        detail = "; ".join(x.strip() for x in str(e).splitlines()[:3] if x.strip())
+        raise ValueError(f"{path} does not fit the {run} ({detail[:400]}); delete it or pick "
+                         "another --out") from e
+
+
+def run_files(out: str | os.PathLike, method: str) -> dict[str, Path]:
+    """The files a run of ``method`` writes into ``out``: ``checkpoint`` (``<method>.pt``),
+    ``log`` (``<method>_log.jsonl``, complete runs only), ``running_log`` (the log of the run in
+    progress, renamed to ``log`` when the checkpoint is written) and ``last`` (the resume file
+    ``<method>_last.pt``)."""
+    out = Path(out)
+    return {"checkpoint": out / f"{method}.pt", "log": out / f"{method}_log.jsonl",
+            "running_log": out / f"{method}_log.running.jsonl",
+            "last": out / f"{method}_last.pt"}
+
+
+def check_out_folder(out: str | os.PathLike, method: str, resume: bool = False,
+                     overwrite: bool = False) -> None:
+    """``FileExistsError`` when ``out`` already holds a run of ``method`` (its checkpoint, log or
+    resume file) and neither ``resume`` (continue it) nor ``overwrite`` (replace it) is given:
+    a new run never silently replaces a trained checkpoint or its log."""
+    if resume and overwrite:
+        raise ValueError("--resume continues the run in --out and --overwrite replaces it; "
+                         "give one of them")
+    if resume or overwrite:
+        return
+    found = [p.name for p in run_files(out, method).values() if p.exists()]
+    if found:
+        raise FileExistsError(f"{out} already holds {', '.join(found)} of the {method} run; pass "
+                              "--resume to continue it, --overwrite to replace it, or another "
+                              "--out")
 
 
 def main(argv=None) -> int:

@@ -43,8 +43,7 @@ from pathlib import Path
 import torch
 import torch.distributed as dist
 
-from . import __version__, data
-from ._resume import check_out_folder, load_resume, run_files, save_resume
+from . import data
 from .fast import ThreadTuner, fast_step
 from .methods import (
     METHODS,
@@ -56,7 +55,7 @@ from .methods import (
     warmup_loss,
 )
 from .metrics import choose_threshold
-from .pretrained import save_checkpoint
+from .pretrained import check_out_folder, load_resume, run_files, save_checkpoint, save_resume
 from .run_config import (  # re-exported: train.TrainConfig, train.RUN_CONFIGS, ...
     PRETRAIN_STEPS,
     RUN_CONFIGS,
@@ -65,6 +64,7 @@ from .run_config import (  # re-exported: train.TrainConfig, train.RUN_CONFIGS, 
     cosine_schedule,
 )
 from .validation import validate, validate_warmup
+from .version import __version__
 
 __all__ = ["PRETRAIN_STEPS", "RUN_CONFIGS", "TrainConfig", "check_train_views", "train",
            "validate", "validate_warmup", "main"]

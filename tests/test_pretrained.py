@@ -106,3 +106,60 @@ def test_checkpoint_files_get_the_umask_mode(tmp_path):
     finally:
         os.umask(old)
     assert path.stat().st_mode & 0o777 == 0o640
+
+
+def test_load_pretrained_gives_the_shipped_model_in_eval_mode_with_its_threshold():
+    import mva_tutorial
+
+    model = mva_tutorial.load_pretrained("ours")
+    ckpt = torch.load(checkpoint_dir() / "ours.pt", weights_only=True)
+    assert not model.training and float(model.threshold) == pytest.approx(ckpt["threshold"])
+
+
+def test_load_pretrained_refuses_an_unknown_name_with_the_known_ones():
+    from mva_tutorial.pretrained import load_pretrained
+
+    with pytest.raises(ValueError, match="unknown pretrained model 'nope'.*ours"):
+        load_pretrained("nope")
+
+
+def test_train_command_is_the_reduced_training_of_the_method():
+    from mva_tutorial.pretrained import train_command
+
+    assert train_command("r2n2", "runs") == ("python -m mva_tutorial.train --method r2n2 "
+                                             "--config reduced --out runs")
+
+
+def test_run_files_and_the_out_folder_check(tmp_path):
+    from mva_tutorial.pretrained import check_out_folder, run_files
+
+    files = run_files(tmp_path, "dnp")
+    assert {k: p.name for k, p in files.items()} == {
+        "checkpoint": "dnp.pt", "log": "dnp_log.jsonl",
+        "running_log": "dnp_log.running.jsonl", "last": "dnp_last.pt"}
+    check_out_folder(tmp_path, "dnp")  # an empty folder: a new run may start
+    files["log"].write_text("")
+    with pytest.raises(FileExistsError, match="dnp_log.jsonl.*--resume"):
+        check_out_folder(tmp_path, "dnp")
+    check_out_folder(tmp_path, "dnp", overwrite=True)
+    with pytest.raises(ValueError, match="give one of them"):
+        check_out_folder(tmp_path, "dnp", resume=True, overwrite=True)
+
+
+def test_a_resume_file_round_trips_and_refuses_another_config(tmp_path):
+    from mva_tutorial.pretrained import load_resume, save_resume
+
+    torch.manual_seed(0)
+    model = build_model("ours", "tiny")
+    opt = torch.optim.Adam(model.parameters())
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 1.0)
+    path = save_resume(tmp_path / "ours_last.pt", model, {"optimizer": opt, "scheduler": sched}, 7)
+    fresh = build_model("ours", "tiny")
+    opt2 = torch.optim.Adam(fresh.parameters())
+    sched2 = torch.optim.lr_scheduler.LambdaLR(opt2, lambda s: 1.0)
+    assert load_resume(path, fresh, {"optimizer": opt2, "scheduler": sched2}, "cpu", "run") == 7
+    assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(),
+                                                 fresh.state_dict().values()))
+    other = build_model("ours_nosym", "tiny")
+    with pytest.raises(ValueError, match="another model config"):
+        load_resume(path, other, {}, "cpu", "run")
