@@ -175,8 +175,10 @@ def test_make_shape_errors():
         make_shape("airplane", 0)
     with pytest.raises(ValueError, match="seed"):
         make_shape("chair", -1)
-    with pytest.raises(ValueError, match="seed"):
+    with pytest.raises(TypeError, match="seed"):
         make_shape("chair", 1.5)
+    with pytest.raises(TypeError, match="seed"):
+        make_shape("chair", True)
     assert len(describe().splitlines()) == len(CATEGORIES)
 
 

@@ -1,8 +1,8 @@
-"""Private generators for the furniture categories of :mod:`mva_tutorial.shapes`.
+"""The generators of the furniture categories of :mod:`mva_tutorial.shapes`.
 
-bench, cabinet, chair, lamp, sofa and table; each ``_category(rng, P)`` fills the `_Parts`
-collector ``P`` from ``rng`` and returns the symmetry type it built. Registered in
-:data:`mva_tutorial._shape_generators._GENERATORS`.
+bench, cabinet, chair, lamp, sofa and table; each ``category(rng, P)`` fills the
+:class:`~mva_tutorial.shapes.parts.Parts` collector ``P`` from ``rng`` and returns the
+symmetry type it built. Registered in :data:`mva_tutorial.shapes.registry.GENERATORS`.
 
 Convention: the canonical frame of DESIGN.md section 1: z up, left-right axis y, front +x
 (backrests on -x, doors on +x).
@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._shape_parts import _pick
+from .parts import pick
 
-# Each generator fills `P` (a `_shape_parts._Parts`) and returns its symmetry type. Random
+# Each generator fills `P` (a `parts.Parts`) and returns its symmetry type. Random
 # draws happen outside the `for s in (-1, 1)` mirror loops so that mirrored parts are exact
 # copies.
 
 
-def _bench(rng, P):
+def bench(rng, P):
     u = rng.uniform
     L, D, H, T, i = u(1.2, 2.2), u(0.35, 0.6), u(0.4, 0.5), u(0.04, 0.08), u(0.03, 0.12)
     P.box("seat", (D, L, T), (0, 0, H - T / 2))
@@ -44,7 +44,7 @@ def _bench(rng, P):
                lean * (gap + 0.5 * hb + T) / hb)
     return "reflect_y"
 
-def _cabinet(rng, P):
+def cabinet(rng, P):
     u = rng.uniform
     D, W, H, pl = u(0.35, 0.6), u(0.4, 1.2), u(0.5, 1.8), u(0.03, 0.1)
     P.box("body", (D, W, H), (0, 0, pl + H / 2))
@@ -83,7 +83,7 @@ def _cabinet(rng, P):
                 handle(s * (g / 2 + 0.05), zc, True)
     return "reflect_y"
 
-def _chair(rng, P):
+def chair(rng, P):
     u = rng.uniform
     if rng.random() < 0.2:  # stool without back
         H, kind, t = u(0.45, 0.75), int(rng.integers(3)), u(0.03, 0.07)
@@ -138,7 +138,7 @@ def _chair(rng, P):
             P.box("arm", (la, 0.05, 0.03), (sx / 2 - la / 2, s * (sy / 2 - 0.02), H + ha))
     return "reflect_y"
 
-def _lamp(rng, P):
+def lamp(rng, P):
     u = rng.uniform
     rb, tb, hp, rp = u(0.08, 0.22), u(0.02, 0.06), u(0.35, 1.6), u(0.008, 0.02)
     P.rod("base", (0, 0, 0), (0, 0, tb), rb, rb * u(0.5, 1.0))
@@ -154,7 +154,7 @@ def _lamp(rng, P):
         if rng.random() < 0.5:
             P.sphere("bulb", 0.02, (0, 0, hp + (0.6 * hs if kind < 2 else rs) + 0.02))
         return "rot_cont_z"
-    d, n = _pick(rng, (-1.0, 1.0)), int(rng.integers(1, 3))  # arm to one side, 1-2 segments
+    d, n = pick(rng, (-1.0, 1.0)), int(rng.integers(1, 3))  # arm to one side, 1-2 segments
     p = np.array([0.0, 0.0, hp])
     for _ in range(n):
         la, ang = u(0.2, 0.5), np.radians(u(-30, 45))
@@ -165,7 +165,7 @@ def _lamp(rng, P):
     P.rod("shade", p + (0, 0, 0.02), p - (0, 0, hs), rs * 0.3, rs * 0.8)
     return "reflect_y"
 
-def _sofa(rng, P):
+def sofa(rng, P):
     u = rng.uniform
     W, D, hs, hf = u(1.2, 2.4), u(0.7, 1.0), u(0.35, 0.45), u(0.0, 0.12)
     aw, ah, tb, hk = u(0.08, 0.25), u(0.05, 0.3), u(0.1, 0.25), u(0.25, 0.5)
@@ -189,7 +189,7 @@ def _sofa(rng, P):
             P.box("cushion", (0.12, cw - 0.01, hk * 0.7), (-D / 2 + tb + 0.05, y, hs + hk * 0.35))
     return "reflect_y"
 
-def _table(rng, P):
+def table(rng, P):
     u = rng.uniform
     H, t, kind = u(0.4, 0.8), u(0.02, 0.06), int(rng.integers(3))  # square, rect, round
     a = u(0.3, 0.6)

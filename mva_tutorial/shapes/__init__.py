@@ -13,11 +13,13 @@ fuselage, barrel and hull run along x. Every object is built symmetric about the
 types, so the recorded symmetry holds for appearance too. Round parts are 32-gons, so a
 continuous symmetry holds up to r (1 - cos(pi / 32)) ~ 0.005 r.
 
-Layout: this module holds the public API only. The generators live in private modules:
-:mod:`mva_tutorial._shape_generators` (aero, car, display, phone, rifle, speaker, vessel and
-the category -> generator registry `_GENERATORS`), :mod:`mva_tutorial._shape_furniture`
-(bench, cabinet, chair, lamp, sofa, table) and :mod:`mva_tutorial._shape_parts` (the `_Parts`
-primitive collector, ring/colour helpers and the per-category palettes `_PALETTES`).
+Layout: this package's face is the public API below (``from mva_tutorial.shapes import
+make_shape, CATEGORIES``); its modules are :mod:`~mva_tutorial.shapes.registry` (the
+categories, their symmetry types and the category -> generator table ``GENERATORS``),
+:mod:`~mva_tutorial.shapes.generators` (aero, car, display, phone, rifle, speaker, vessel),
+:mod:`~mva_tutorial.shapes.furniture` (bench, cabinet, chair, lamp, sofa, table) and
+:mod:`~mva_tutorial.shapes.parts` (the ``Parts`` primitive collector, the ring, wing and
+colour helpers and the per-category palettes ``PALETTES``).
 
 ``make_shape(category, seed)`` returns the normalised mesh (face colours RGBA uint8 in
 ``mesh.visual.face_colors``; ``mesh.metadata`` holds ``category``, ``seed``, ``symmetry``,
@@ -29,20 +31,12 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from ._shape_generators import _GENERATORS
-from ._shape_parts import _PALETTES, _Parts
+from .._validate import check_positive_int
+from .parts import PALETTES, Parts
+from .registry import CATEGORIES, GENERATORS, SYMMETRY_OF, SYMMETRY_TYPES
 
-CATEGORIES = ("aero", "bench", "cabinet", "car", "chair", "display", "lamp", "speaker",
-              "rifle", "sofa", "table", "phone", "vessel")
-SYMMETRY_TYPES = ("identity", "reflect_y", "rot2_z", "rot4_z", "rot_cont_z")  # symmetry.TYPES
-SYMMETRY_OF = {  # the symmetry types each generator can produce (sub-type decides)
-    "aero": ("reflect_y",), "bench": ("reflect_y", "rot2_z"), "cabinet": ("reflect_y",),
-    "car": ("reflect_y",), "chair": ("reflect_y", "rot4_z", "rot_cont_z"),
-    "display": ("reflect_y",), "lamp": ("rot_cont_z", "reflect_y"),
-    "speaker": ("reflect_y", "rot_cont_z"), "rifle": ("reflect_y",), "sofa": ("reflect_y",),
-    "table": ("rot4_z", "rot2_z", "rot_cont_z"), "phone": ("reflect_y",),
-    "vessel": ("reflect_y",),
-}
+__all__ = ["CATEGORIES", "SYMMETRY_OF", "SYMMETRY_TYPES", "describe", "make_shape",
+           "normalize_mesh"]
 
 
 def normalize_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -75,19 +69,19 @@ def make_shape(category: str, seed: int) -> tuple[trimesh.Trimesh, str]:
 
     Returns the normalised mesh (vertices ``(V, 3)``, faces ``(F, 3)``, face colours
     ``(F, 4)`` uint8) in the canonical frame (see the module docstring) and the symmetry
-    type it was built with, one of `SYMMETRY_TYPES` (for analysis only; training never
-    uses it).
+    type it is built with, one of `SYMMETRY_TYPES` (for analysis only; training never
+    uses it). Raises ``ValueError`` for an unknown category or a negative seed and
+    ``TypeError`` for a seed that is not an int.
     """
-    if category not in _GENERATORS:
+    if category not in GENERATORS:
         raise ValueError(f"unknown category {category!r}; valid names: {', '.join(CATEGORIES)}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+    seed = check_positive_int(seed, "seed", minimum=0)
     geo, col = (np.random.default_rng(s) for s in
-                np.random.SeedSequence([CATEGORIES.index(category), int(seed)]).spawn(2))
-    parts = _Parts()
-    sym = _GENERATORS[category](geo, parts)
-    mesh = normalize_mesh(parts.merge(col, _PALETTES[category]))
-    mesh.metadata.update(category=category, seed=int(seed), symmetry=sym)
+                np.random.SeedSequence([CATEGORIES.index(category), seed]).spawn(2))
+    parts = Parts()
+    sym = GENERATORS[category](geo, parts)
+    mesh = normalize_mesh(parts.merge(col, PALETTES[category]))
+    mesh.metadata.update(category=category, seed=seed, symmetry=sym)
     return mesh, sym
 
 

@@ -1,9 +1,10 @@
-"""Private per-category generators of :mod:`mva_tutorial.shapes` and their registry.
+"""The generators of the vehicle and device categories of :mod:`mva_tutorial.shapes`.
 
-Vehicles and devices (aero, car, display, phone, rifle, speaker, vessel) are defined here;
-the furniture generators come from :mod:`mva_tutorial._shape_furniture`. Each
-``_category(rng, P)`` fills the `_Parts` collector ``P`` from ``rng`` and returns the
-symmetry type it built; `_GENERATORS` maps category name to generator.
+aero, car, display, phone, rifle, speaker and vessel (the furniture is in
+:mod:`mva_tutorial.shapes.furniture`). Each ``category(rng, P)`` fills the
+:class:`~mva_tutorial.shapes.parts.Parts` collector ``P`` from ``rng`` and returns the
+symmetry type it built; :data:`mva_tutorial.shapes.registry.GENERATORS` maps category name
+to generator.
 
 Convention: the canonical frame of DESIGN.md section 1: z up, left-right axis y, front +x
 (screens and drivers face +x; fuselage, barrel and hull run along x).
@@ -13,15 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._shape_furniture import _bench, _cabinet, _chair, _lamp, _sofa, _table
-from ._shape_parts import _ring, _wings
+from .parts import ring, wings
 
-# Each generator fills `P` (a `_shape_parts._Parts`) and returns its symmetry type. Random
+# Each generator fills `P` (a `parts.Parts`) and returns its symmetry type. Random
 # draws happen outside the `for s in (-1, 1)` mirror loops so that mirrored parts are exact
 # copies.
 
 
-def _aero(rng, P):
+def aero(rng, P):
     u = rng.uniform
     L = u(1.6, 2.6)
     r = u(0.045, 0.08) * L
@@ -29,13 +29,13 @@ def _aero(rng, P):
     span, chord = u(0.35, 0.6) * L, u(0.1, 0.28) * L
     sweep, tip = span * u(0.0, 0.9), chord * u(0.15, 0.7)
     xw, zw = L * u(-0.12, 0.1), 0.6 * r * int(rng.integers(-1, 2))  # low, mid or high wing
-    _wings(P, "wing", xw, zw, chord, tip, span, sweep, 0.25 * r, 0.3 * r)
+    wings(P, "wing", xw, zw, chord, tip, span, sweep, 0.25 * r, 0.3 * r)
     ct, hf = chord * u(0.4, 0.8), L * u(0.1, 0.22)
     xt, fsw = -L / 2 + 0.6 * ct + 0.5 * r, hf * u(0.3, 1.0)
     P.hull("fin", [(a, s * 0.12 * r, b) for a, b in ((xt + ct / 2, 0), (xt - ct / 2, 0),
                   (xt + ct / 2 - fsw, r + hf), (xt - fsw, r + hf)) for s in (-1, 1)])
     t_tail = rng.random() < 0.25
-    _wings(P, "wing", xt - (fsw if t_tail else 0), r + hf if t_tail else 0.2 * r, ct,
+    wings(P, "wing", xt - (fsw if t_tail else 0), r + hf if t_tail else 0.2 * r, ct,
            0.5 * ct, span * u(0.25, 0.4), ct * u(0.0, 0.6), 0.2 * r, 0.2 * r)
     n_eng, re, le = int(rng.integers(0, 3)), r * u(0.35, 0.6), chord * u(0.5, 0.8)
     for i in range(n_eng):
@@ -46,7 +46,7 @@ def _aero(rng, P):
                   re)
     return "reflect_y"
 
-def _car(rng, P):
+def car(rng, P):
     u = rng.uniform
     L = u(1.6, 2.4)
     W, rw, hb = L * u(0.36, 0.5), u(0.13, 0.22), u(0.22, 0.4)
@@ -82,7 +82,7 @@ def _car(rng, P):
             P.box("bumper", (0.03, 0.03, 0.09), (-L / 2 + 0.06, s * W * 0.35, zt + 0.035))
     return "reflect_y"
 
-def _display(rng, P):
+def display(rng, P):
     u = rng.uniform
     W = u(0.5, 1.2)
     hs, tb, b = W * u(0.5, 0.75), u(0.02, 0.06), u(0.01, 0.04)
@@ -108,7 +108,7 @@ def _display(rng, P):
         P.rod("stand", (xn + 0.03, 0, 0), (xn + 0.03, 0, bt), u(0.08, 0.16))
     return "reflect_y"
 
-def _speaker(rng, P):
+def speaker(rng, P):
     u = rng.uniform
     if rng.random() < 0.25:  # cylindrical, driver on top
         r, h = u(0.1, 0.25), u(0.2, 0.8)
@@ -142,7 +142,7 @@ def _speaker(rng, P):
         P.rod("cap", (x - 0.01, 0, 0.06), (x + 0.012, 0, 0.06), 0.025)  # bass port
     return "reflect_y"
 
-def _rifle(rng, P):
+def rifle(rng, P):
     u = rng.uniform
     lr, hr, wr = u(0.25, 0.4), u(0.06, 0.1), u(0.04, 0.06)
     lb, rb = u(0.5, 1.0), u(0.012, 0.022)
@@ -172,7 +172,7 @@ def _rifle(rng, P):
             P.box("metal", (0.02, 0.02, zs - hr / 2 + 0.01), (x, 0, (zs + hr / 2) / 2))
     return "reflect_y"
 
-def _phone(rng, P):
+def phone(rng, P):
     """Rounded slab with the screen on +x, optional home button, back camera, side buttons.
 
     Always ``reflect_y``, buttons or not: with the screen on +x a half turn about z swaps
@@ -183,7 +183,7 @@ def _phone(rng, P):
     W, T = H * u(0.42, 0.55), H * u(0.04, 0.09)
     rc, m = W * u(0.05, 0.22), W * u(0.03, 0.08)
     corners = [(y, z) for y in (-1, 1) for z in (-1, 1)]
-    P.hull("body", np.vstack([_ring((0, y * (W / 2 - rc), z * (H / 2 - rc)), (1, 0, 0), rc)
+    P.hull("body", np.vstack([ring((0, y * (W / 2 - rc), z * (H / 2 - rc)), (1, 0, 0), rc)
                               + (s * T / 2, 0, 0) for y, z in corners for s in (-1, 1)]))
     bot, top = m * u(1.0, 4.0), m * u(1.0, 3.0)
     P.box("screen", (0.01, W - 2 * m, H - bot - top), (T / 2 + 0.002, 0, (bot - top) / 2))
@@ -200,7 +200,7 @@ def _phone(rng, P):
                 P.box("button", (T * 0.4, 0.02, lb), (0, s * W / 2, H * (0.25 - 0.15 * k)))
     return "reflect_y"
 
-def _vessel(rng, P):
+def vessel(rng, P):
     u = rng.uniform
     L = u(1.5, 2.5)
     W, dh, xs, p = L * u(0.2, 0.35), u(0.12, 0.25), L * u(-0.1, 0.25), u(0.5, 2.0)
@@ -234,9 +234,3 @@ def _vessel(rng, P):
     elif rng.random() < 0.6:
         P.rod("mast", (xc, 0, z - 0.01), (xc - 0.03, 0, z + u(0.1, 0.3)), 0.01)
     return "reflect_y"
-
-
-_GENERATORS = {"aero": _aero, "bench": _bench, "cabinet": _cabinet, "car": _car,
-               "chair": _chair, "display": _display, "lamp": _lamp, "speaker": _speaker,
-               "rifle": _rifle, "sofa": _sofa, "table": _table, "phone": _phone,
-               "vessel": _vessel}
