@@ -248,3 +248,23 @@ def test_bad_resize_factors_and_distances_are_refused():
     singular[2] = 0
     with pytest.raises(ValueError, match="singular"):
         C.unproject(np.zeros((1, 2)), np.ones(1), singular, np.eye(4))
+
+
+def test_camera_params_round_trip():
+    p = C.sample_camera_params(200, seed=3)
+    q = C.camera_params_from_cam2world(C.sample_cameras(200, seed=3))
+    daz = (q["azimuth"] - p["azimuth"] + 180) % 360 - 180  # circular difference
+    assert np.abs(daz).max() < 1e-9 and ((q["azimuth"] >= 0) & (q["azimuth"] < 360)).all()
+    assert np.allclose(q["elevation"], p["elevation"], atol=1e-9)
+    assert np.allclose(q["offset"], p["offset"], atol=1e-12)
+    # the centre alone would give other angles: the offset is not along the viewing direction
+    centre = C.sample_cameras(200, seed=3)[:, :3, 3]
+    naive = np.degrees(np.arcsin(centre[:, 2] / np.linalg.norm(centre, axis=1)))
+    assert np.abs(naive - p["elevation"]).max() > 0.5
+    # torch, float32, and the poles (azimuth from the right axis)
+    az, el = torch.tensor([10.0, 250.0, 0.0]), torch.tensor([90.0, -90.0, 0.0])
+    t = C.camera_params_from_cam2world(C.cam2world_from_params(az, el, torch.zeros(3, 3)))
+    assert t["azimuth"].dtype == torch.float32
+    assert torch.allclose(t["azimuth"], az, atol=1e-3) and torch.allclose(t["elevation"], el)
+    with pytest.raises(ValueError, match="not a rotation"):
+        C.camera_params_from_cam2world(2 * np.eye(4))

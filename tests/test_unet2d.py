@@ -78,3 +78,18 @@ def test_bad_inputs_raise():
         net(rgb * float("nan"), mask)
     with pytest.raises(ValueError):
         UNet2D(widths=())
+
+
+def test_widths_and_group_counts_are_checked_once():
+    from mva_tutorial.models.unet2d import check_widths, group_norm_groups
+
+    assert check_widths([8, 16], "unet2d_widths") == (8, 16)
+    with pytest.raises(TypeError, match=r"widths\[0\] must be an int, got bool"):
+        UNet2D(widths=(True, 8))
+    with pytest.raises(ValueError, match=r"widths\[1\] must be >= 1"):
+        UNet2D(widths=(8, 0))
+    with pytest.raises(ValueError, match="non-empty"):
+        UNet2D(widths=())
+    with pytest.raises(TypeError, match="n_types must be an int"):
+        UNet2D(n_types=1.5)
+    assert [group_norm_groups(c) for c in (1, 8, 12, 16, 64)] == [1, 2, 2, 4, 8]

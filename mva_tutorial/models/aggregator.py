@@ -33,7 +33,7 @@ from .._validate import as_float_mask
 from ..fast import splat_dtype
 from ..splat import aggregate, lift
 from ..symmetry import TYPES, check_types
-from .baselines import ConfigIO, VolumeModel, check_views
+from .base import ConfigIO, VolumeModel, check_views
 from .heads import OccupancyHead
 from .unet2d import UNet2D
 from .unet3d import UNet3D
@@ -63,20 +63,13 @@ class ModelConfig(ConfigIO):
     decoder_width: int = 32  # channels of the renderer's 2D decoder
     occlusion: str = "local"  # the renderer's occlusion network: "local" or "ray"
 
+    tuple_fields = ("unet2d_widths", "unet3d_widths")
+    int_fields = ("n_cont", "resolution", "feat_channels", "volume_channels", "image_size",
+                  "ray_grid", "depth_samples", "occupancy_hidden", "score_width", "decoder_width")
+
     def __post_init__(self):
         self.types = check_types(self.types)  # a bare string, unknown or repeated types: errors
-        self.unet2d_widths = tuple(int(w) for w in self.unet2d_widths)
-        self.unet3d_widths = tuple(int(w) for w in self.unet3d_widths)
-        for name in ("n_cont", "resolution", "feat_channels", "volume_channels", "image_size",
-                     "ray_grid", "depth_samples", "occupancy_hidden", "score_width",
-                     "decoder_width"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive int, got {value!r}")
-        if not 0 < self.near < self.far:
-            raise ValueError(f"need 0 < near < far, got near={self.near}, far={self.far}")
-        if not 0.0 <= self.threshold <= 1.0:
-            raise ValueError(f"threshold must lie in [0, 1], got {self.threshold}")
+        self.check_fields()  # widths, positive ints, near / far, threshold (ConfigIO)
 
     @classmethod
     def tiny(cls, **overrides) -> ModelConfig:

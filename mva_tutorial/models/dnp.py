@@ -43,9 +43,9 @@ from ..camera import (
 )
 from ..fast import splat_dtype
 from ..splat import aggregate, lift
-from .baselines import ConfigIO, VolumeModel, check_views
+from .base import ConfigIO, VolumeModel, check_views
 from .heads import OccupancyHead
-from .unet2d import UNet2D, _groups
+from .unet2d import UNet2D, group_norm_groups
 from .unet3d import UNet3D
 
 
@@ -74,12 +74,12 @@ class DnPConfig(ConfigIO):
     distance: float = DISTANCE  # camera distance of the look-at
     depth_range: float = 1.0  # predicted depth = distance + depth_range * tanh(.)
 
-    _tuple_fields = ("unet2d_widths", "unet3d_widths", "pose_widths")
-    _int_fields = ("resolution", "feat_channels", "volume_channels", "image_size", "ray_grid",
+    tuple_fields = ("unet2d_widths", "unet3d_widths", "pose_widths")
+    int_fields = ("resolution", "feat_channels", "volume_channels", "image_size", "ray_grid",
                    "depth_samples", "occupancy_hidden", "score_width", "decoder_width")
 
     def __post_init__(self):
-        self._check_common()
+        self.check_fields()
         if not 0 < self.fov_deg < 180:
             raise ValueError(f"fov_deg must lie in (0, 180), got {self.fov_deg}")
         if not 0 < self.depth_range < self.distance:
@@ -183,14 +183,14 @@ class BasicBlock(nn.Module):
         super().__init__()
         self.body = nn.Sequential(
             nn.Conv2d(in_channels, out_channels, 3, stride, 1, bias=False),
-            nn.GroupNorm(_groups(out_channels), out_channels),
+            nn.GroupNorm(group_norm_groups(out_channels), out_channels),
             nn.ReLU(inplace=True),
             nn.Conv2d(out_channels, out_channels, 3, 1, 1, bias=False),
-            nn.GroupNorm(_groups(out_channels), out_channels),
+            nn.GroupNorm(group_norm_groups(out_channels), out_channels),
         )
         self.skip = (nn.Identity() if stride == 1 and in_channels == out_channels else
                      nn.Sequential(nn.Conv2d(in_channels, out_channels, 1, stride, bias=False),
-                                   nn.GroupNorm(_groups(out_channels), out_channels)))
+                                   nn.GroupNorm(group_norm_groups(out_channels), out_channels)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return F.relu(self.body(x) + self.skip(x))
@@ -208,7 +208,7 @@ class PoseNet(nn.Module):
         super().__init__()
         widths = tuple(widths)
         self.stem = nn.Sequential(nn.Conv2d(4, widths[0], 3, 2, 1, bias=False),
-                                  nn.GroupNorm(_groups(widths[0]), widths[0]),
+                                  nn.GroupNorm(group_norm_groups(widths[0]), widths[0]),
                                   nn.ReLU(inplace=True))
         blocks, c_in = [], widths[0]
         for i, w in enumerate(widths):

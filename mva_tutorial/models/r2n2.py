@@ -31,8 +31,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from .._validate import as_float_mask, check_shape
-from .baselines import ConfigIO, VolumeModel, check_views
-from .unet2d import _groups
+from .base import ConfigIO, VolumeModel, check_views
+from .unet2d import group_norm_groups
 
 
 @dataclass
@@ -56,13 +56,13 @@ class R2N2Config(ConfigIO):
     decoder_width: int = 32  # the renderer's 2D decoder
     occlusion: str = "local"  # the renderer's occlusion network: "local" or "ray"
 
-    _tuple_fields = ("encoder_widths", "decoder_widths")
-    _int_fields = ("resolution", "state_grid", "state_channels", "input_channels",
+    tuple_fields = ("encoder_widths", "decoder_widths")
+    int_fields = ("resolution", "state_grid", "state_channels", "input_channels",
                    "volume_channels", "image_size", "ray_grid", "depth_samples", "score_width",
                    "decoder_width")
 
     def __post_init__(self):
-        self._check_common()
+        self.check_fields()
         if self.state_grid * 2 ** len(self.decoder_widths) != self.resolution:
             raise ValueError(f"state_grid * 2 ** len(decoder_widths) must equal resolution; got "
                              f"{self.state_grid} * 2 ** {len(self.decoder_widths)} != "
@@ -89,9 +89,10 @@ class ViewEncoder(nn.Module):
         super().__init__()
         layers, c_in = [], 4
         for w in widths:
-            layers += [nn.Conv2d(c_in, w, 3, 2, 1, bias=False), nn.GroupNorm(_groups(w), w),
+            layers += [nn.Conv2d(c_in, w, 3, 2, 1, bias=False),
+                       nn.GroupNorm(group_norm_groups(w), w),
                        nn.ReLU(inplace=True), nn.Conv2d(w, w, 3, 1, 1, bias=False),
-                       nn.GroupNorm(_groups(w), w), nn.ReLU(inplace=True)]
+                       nn.GroupNorm(group_norm_groups(w), w), nn.ReLU(inplace=True)]
             c_in = w
         self.convs = nn.Sequential(*layers)
         self.pool = nn.AdaptiveAvgPool2d(4)
@@ -145,7 +146,7 @@ def _upsampler(in_channels: int, widths: Sequence[int], out_channels: int) -> nn
     layers, c_in = [], in_channels
     for w in widths:
         layers += [nn.ConvTranspose3d(c_in, w, 4, stride=2, padding=1, bias=False),
-                   nn.GroupNorm(_groups(w), w), nn.ReLU(inplace=True)]
+                   nn.GroupNorm(group_norm_groups(w), w), nn.ReLU(inplace=True)]
         c_in = w
     return nn.Sequential(*layers, nn.Conv3d(c_in, out_channels, 1))
 

@@ -36,7 +36,7 @@ from .._validate import check_finite, check_floating, check_shape
 from ..camera import camera_rays, scale_intrinsics
 from ..fast import cached_corners, gather_frustum
 from ..grid import to_grid_sample_coords
-from .unet2d import _groups
+from .unet2d import group_norm_groups
 
 
 def ray_depths(near: float, far: float, n: int, dtype=torch.float32, device=None) -> torch.Tensor:
@@ -175,11 +175,11 @@ class ImageDecoder(nn.Sequential):
         half = max(width // 2, 1)
         super().__init__(
             nn.Conv2d(channels, width, 3, padding=1),
-            nn.GroupNorm(_groups(width), width),
+            nn.GroupNorm(group_norm_groups(width), width),
             nn.ReLU(inplace=True),
             nn.Upsample(size=(image_size, image_size), mode="bilinear", align_corners=False),
             nn.Conv2d(width, half, 3, padding=1),
-            nn.GroupNorm(_groups(half), half),
+            nn.GroupNorm(group_norm_groups(half), half),
             nn.ReLU(inplace=True),
             nn.Conv2d(half, 3, 3, padding=1),
             nn.Sigmoid(),

@@ -21,15 +21,39 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._validate import as_float_mask, check_finite, check_floating, check_shape
+from .._validate import (
+    as_float_mask,
+    check_finite,
+    check_floating,
+    check_positive_int,
+    check_shape,
+)
 
 
-def _groups(channels: int) -> int:
-    """GroupNorm groups: 4 channels per group where possible."""
+def group_norm_groups(channels: int) -> int:
+    """The number of GroupNorm groups for ``channels``: the most of 8, 4, 2 that divides it
+    with at least 4 channels per group, else 1. Every network of the package uses it.
+
+    >>> [group_norm_groups(c) for c in (4, 8, 16, 32, 64, 6)]
+    [1, 2, 4, 8, 8, 1]
+    """
     for g in (8, 4, 2):
         if channels % g == 0 and channels // g >= 4:
             return g
     return 1
+
+
+def check_widths(widths: Sequence[int], name: str = "widths") -> tuple[int, ...]:
+    """``widths`` (channels per level) as a non-empty tuple of positive ints: ``ValueError``
+    for an empty one or a zero width, ``TypeError`` for a ``bool`` or a non-integer entry
+    (:func:`~mva_tutorial._validate.check_positive_int`); the messages name the argument.
+
+    >>> check_widths([16, 32])
+    (16, 32)
+    """
+    if isinstance(widths, (str, bytes)) or not isinstance(widths, Sequence) or not widths:
+        raise ValueError(f"{name} must be a non-empty list of positive ints, got {widths!r}")
+    return tuple(check_positive_int(w, f"{name}[{i}]") for i, w in enumerate(widths))
 
 
 class ConvBlock2d(nn.Sequential):
@@ -38,10 +62,10 @@ class ConvBlock2d(nn.Sequential):
     def __init__(self, in_channels: int, out_channels: int):
         super().__init__(
             nn.Conv2d(in_channels, out_channels, 3, padding=1, bias=False),
-            nn.GroupNorm(_groups(out_channels), out_channels),
+            nn.GroupNorm(group_norm_groups(out_channels), out_channels),
             nn.ReLU(inplace=True),
             nn.Conv2d(out_channels, out_channels, 3, padding=1, bias=False),
-            nn.GroupNorm(_groups(out_channels), out_channels),
+            nn.GroupNorm(group_norm_groups(out_channels), out_channels),
             nn.ReLU(inplace=True),
         )
 
@@ -67,12 +91,10 @@ class UNet2D(nn.Module):
     def __init__(self, feat_channels: int = 16, n_types: int = 5,
                  widths: Sequence[int] = (16, 32, 64)):
         super().__init__()
-        if len(widths) < 1 or any(int(w) < 1 for w in widths):
-            raise ValueError(f"widths must be a non-empty list of positive ints, got {widths!r}")
-        if n_types < 1 or feat_channels < 1:
-            raise ValueError(f"n_types and feat_channels must be >= 1, got {n_types}, "
-                             f"{feat_channels}")
-        self.feat_channels, self.n_types, self.widths = feat_channels, n_types, tuple(widths)
+        widths = check_widths(widths)
+        n_types = check_positive_int(n_types, "n_types")
+        feat_channels = check_positive_int(feat_channels, "feat_channels")
+        self.feat_channels, self.n_types, self.widths = feat_channels, n_types, widths
         self.down = nn.ModuleList()
         c_in = 4
         for w in widths:

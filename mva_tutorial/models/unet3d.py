@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .._validate import check_finite, check_floating, check_shape
-from .unet2d import _groups
+from .unet2d import check_widths, group_norm_groups
 
 
 class ConvBlock3d(nn.Sequential):
@@ -31,7 +31,7 @@ class ConvBlock3d(nn.Sequential):
             layers += [
                 nn.Conv3d(in_channels if i == 0 else out_channels, out_channels, 3, padding=1,
                           bias=False),
-                nn.GroupNorm(_groups(out_channels), out_channels),
+                nn.GroupNorm(group_norm_groups(out_channels), out_channels),
                 nn.ReLU(inplace=True),
             ]
         super().__init__(*layers)
@@ -59,9 +59,8 @@ class UNet3D(nn.Module):
     def __init__(self, in_channels: int, out_channels: int = 16,
                  widths: Sequence[int] = (16, 32, 64)):
         super().__init__()
-        if len(widths) < 1 or any(int(w) < 1 for w in widths):
-            raise ValueError(f"widths must be a non-empty list of positive ints, got {widths!r}")
-        self.widths = tuple(widths)
+        widths = check_widths(widths)
+        self.widths = widths
         self.down = nn.ModuleList()
         c_in = in_channels
         for i, w in enumerate(widths):

@@ -1,11 +1,11 @@
-"""Tests for the baselines of the paper's section 4: DnP (models/dnp.py) and 3D-R2N2
-(models/r2n2.py), their shared interface (models/baselines.py), the method registry, and the
-camera parameters recovered from cam2world."""
+"""Tests for what every method's model shares (models/base.py): the interface of the two
+baselines of the paper's section 4 (DnP, models/dnp.py, and 3D-R2N2, models/r2n2.py), the one
+config validator of every model config, the method registry, the training losses and the
+checkpoints. The baselines' own parts: test_dnp.py, test_r2n2.py."""
 
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -21,16 +21,9 @@ from mva_tutorial.methods import (
     training_loss,
     warmup_loss,
 )
-from mva_tutorial.models.dnp import (
-    DepthPoseModel,
-    DnPConfig,
-    cam2world_from_pose,
-    depth_loss,
-    pose_loss,
-    pose_vector,
-)
-from mva_tutorial.models.r2n2 import ConvGRU3d, R2N2Config, R2N2Model, gru_reference
-from mva_tutorial.splat import aggregate, lift
+from mva_tutorial.models import ModelConfig
+from mva_tutorial.models.dnp import DnPConfig, depth_loss, pose_loss
+from mva_tutorial.models.r2n2 import R2N2Config, R2N2Model
 
 torch.set_num_threads(1)
 
@@ -70,59 +63,6 @@ def method(request):
 def models():
     torch.manual_seed(0)
     return {m: build_model(m, "tiny").eval() for m in BASELINES}
-
-
-# ----------------------------------------------------------------------------- cameras
-
-
-def test_camera_params_round_trip():
-    p = C.sample_camera_params(200, seed=3)
-    q = C.camera_params_from_cam2world(C.sample_cameras(200, seed=3))
-    daz = (q["azimuth"] - p["azimuth"] + 180) % 360 - 180  # circular difference
-    assert np.abs(daz).max() < 1e-9 and ((q["azimuth"] >= 0) & (q["azimuth"] < 360)).all()
-    assert np.allclose(q["elevation"], p["elevation"], atol=1e-9)
-    assert np.allclose(q["offset"], p["offset"], atol=1e-12)
-    # the centre alone would give other angles: the offset is not along the viewing direction
-    centre = C.sample_cameras(200, seed=3)[:, :3, 3]
-    naive = np.degrees(np.arcsin(centre[:, 2] / np.linalg.norm(centre, axis=1)))
-    assert np.abs(naive - p["elevation"]).max() > 0.5
-    # torch, float32, and the poles (azimuth from the right axis)
-    az, el = torch.tensor([10.0, 250.0, 0.0]), torch.tensor([90.0, -90.0, 0.0])
-    t = C.camera_params_from_cam2world(C.cam2world_from_params(az, el, torch.zeros(3, 3)))
-    assert t["azimuth"].dtype == torch.float32
-    assert torch.allclose(t["azimuth"], az, atol=1e-3) and torch.allclose(t["elevation"], el)
-    with pytest.raises(ValueError, match="not a rotation"):
-        C.camera_params_from_cam2world(2 * np.eye(4))
-
-
-def test_pose_vector_round_trip_and_gradcheck():
-    T = torch.tensor(C.sample_cameras(50, seed=1))
-    pose = pose_vector(T)
-    assert pose.shape == (50, 6) and pose.abs().max() <= 1.0 + 1e-9  # every entry of order 1
-    assert torch.allclose(cam2world_from_pose(pose), T, atol=1e-9)
-    assert torch.allclose(cam2world_from_pose(torch.cat([3 * pose[:, :2], pose[:, 2:]], 1)), T,
-                          atol=1e-9), "only the direction of (sin, cos) matters"
-    assert float(pose_loss(pose, T)) < 1e-9
-    assert float(pose_loss(pose + 0.1, T)) == pytest.approx(0.1)  # L1: the mean offset
-    # differentiable: pose -> cam2world -> unprojected points, in float64
-    K = torch.tensor(C.intrinsics(4)).expand(2, 3, 3)
-    depth = 2 + torch.rand(2, 4, 4, dtype=torch.float64)
-
-    def points(p, d):
-        return C.unproject_depth_torch(d, K, cam2world_from_pose(p))
-
-    p = pose[:2].clone().requires_grad_(True)
-    assert torch.autograd.gradcheck(points, (p, depth.requires_grad_(True)))
-
-
-def test_depth_loss_ignores_background():
-    pred, target = torch.full((2, 1, 4, 4), 2.0), torch.full((2, 1, 4, 4), 2.0)
-    mask = torch.zeros(2, 1, 4, 4, dtype=torch.bool)
-    mask[:, :, :2] = True
-    target[~mask] = 0.0  # the dataset's depth is 0 on the background
-    assert float(depth_loss(pred, target, mask)) == 0.0
-    target[mask] += 0.5
-    assert math.isclose(float(depth_loss(pred, target, mask)), 0.5, rel_tol=1e-6)
 
 
 # ----------------------------------------------------------------------------- interface
@@ -177,12 +117,32 @@ def test_config_round_trip_and_threshold(method):
 def test_config_errors():
     with pytest.raises(ValueError, match="state_grid"):
         R2N2Config(resolution=32, decoder_widths=(16, 8))
-    with pytest.raises(ValueError, match="positive int"):
+    with pytest.raises(ValueError, match="resolution must be >= 1"):
         DnPConfig(resolution=0)
     with pytest.raises(ValueError, match="near < far"):
         R2N2Config.tiny(near=3.0)
     with pytest.raises(ValueError, match="non-empty"):
         DnPConfig(pose_widths=())
+
+
+@pytest.mark.parametrize("config_class", [ModelConfig, DnPConfig, R2N2Config])
+def test_every_config_refuses_bools_and_zero_widths(config_class):
+    """One validator (ConfigIO.check_fields) for every model config: a bool is not a count and
+    a zero width or size is refused, with the field named."""
+    widths = "encoder_widths" if config_class is R2N2Config else "unet3d_widths"
+    with pytest.raises(TypeError, match="resolution must be an int, got bool"):
+        config_class(resolution=True)
+    with pytest.raises(ValueError, match="image_size must be >= 1"):
+        config_class(image_size=0)
+    with pytest.raises(ValueError, match=rf"{widths}\[1\] must be >= 1"):
+        config_class(**{widths: (8, 0)})
+    with pytest.raises(TypeError, match=rf"{widths}\[0\] must be an int"):
+        config_class(**{widths: (True, 8)})
+    with pytest.raises(ValueError, match="non-empty"):
+        config_class(**{widths: ()})
+    c = config_class.tiny()
+    assert all(isinstance(v, tuple) for v in (getattr(c, f) for f in c.tuple_fields))
+    assert config_class.from_dict(c.to_dict()) == c  # lists from JSON become tuples again
 
 
 @pytest.mark.parametrize("k", [1, 2, 5])
@@ -200,93 +160,6 @@ def test_zero_views_and_bad_input(models, method):
         models[method](rgb, mask[..., :5])
     with pytest.raises(ValueError, match="non-finite"):
         models[method](rgb * float("nan"), mask)
-
-
-# ----------------------------------------------------------------------------- R2N2
-
-
-def test_r2n2_depends_on_view_order(models):
-    model = models["r2n2"]
-    rgb, mask = _views(k=4, seed=1)
-    perm = torch.tensor([2, 0, 3, 1])
-    out, out_p = model(rgb, mask), model(rgb[:, perm], mask[:, perm])
-    assert torch.allclose(out["codes"][:, perm], out_p["codes"], atol=1e-6)  # per view: same
-    for key in ("state", "volume", "occupancy_logits"):
-        assert (out[key] - out_p[key]).abs().max() > 1e-4, key  # fused: order dependent
-
-
-def test_r2n2_view_mask_skips_views(models):
-    model = models["r2n2"]
-    rgb, mask = _views(k=3, seed=2)
-    vm = torch.tensor([[True, True, False], [True, True, True]])
-    out = model(rgb, mask, view_mask=vm)
-    first_two = model(rgb[:1, :2], mask[:1, :2])
-    assert torch.allclose(out["volume"][:1], first_two["volume"], atol=1e-6)
-    assert torch.allclose(out["volume"][1:], model(rgb[1:], mask[1:])["volume"], atol=1e-6)
-
-
-def test_conv_gru_matches_reference_and_gradcheck():
-    torch.manual_seed(0)
-    cell = ConvGRU3d(3, 5).double()
-    x, h = torch.randn(2, 3, 4, 4, 4, dtype=torch.float64), torch.randn(2, 5, 4, 4, 4,
-                                                                        dtype=torch.float64)
-    assert torch.allclose(cell(x, h), gru_reference(cell, x, h), atol=1e-12)
-    small = ConvGRU3d(2, 2).double()
-    xs = torch.randn(1, 2, 2, 2, 2, dtype=torch.float64, requires_grad=True)
-    hs = torch.randn(1, 2, 2, 2, 2, dtype=torch.float64, requires_grad=True)
-    assert torch.autograd.gradcheck(small, (xs, hs))
-
-
-# ----------------------------------------------------------------------------- DnP geometry
-
-
-@pytest.fixture(scope="module")
-def tiny_batch():
-    from mva_tutorial import data
-
-    ds = data.MVADataset("train", 3, 2, config="tiny")  # builds it if missing, as elsewhere
-    return torch.utils.data.default_collate([ds[i] for i in range(2)])
-
-
-def test_dnp_true_depth_and_pose_give_nocs_lifting(tiny_batch):
-    b = tiny_batch
-    model = DepthPoseModel(DnPConfig.tiny()).eval()
-    bsz, k, _, h, w = b["rgb"].shape
-    feats = torch.rand(bsz, k, 4, h, w, generator=torch.Generator().manual_seed(0))
-    got = model.lift_from(feats, b["depth"], b["cam2world"], b["mask"], K=b["K"])
-    target = b["nocs"] - 0.5  # (B, K, 3, H, W), centred canonical coordinates
-    fg = b["mask"][:, :, 0]  # (B, K, H, W)
-    err = (got["coords"][:, :, 0] - target).abs().amax(2)[fg]
-    assert fg.sum() > 100 and err.max() < 2e-3, float(err.max())
-    v_k, w_k = lift(target[:, :, None], torch.ones_like(target[:, :, :1]), feats, b["mask"],
-                    model.config.resolution, types=("identity",))
-    v_bar, w_bar = aggregate(v_k, w_k)
-    assert torch.allclose(got["W_bar"], w_bar, atol=2e-2 * float(w_bar.max()))
-    assert (got["W_bar"] - w_bar).abs().sum() < 1e-2 * w_bar.sum()
-    assert torch.allclose(got["V_bar"], v_bar, atol=2e-2)
-    # a wrong camera does not: the test can fail
-    wrong = model.lift_from(feats, b["depth"], b["cam2world"].roll(1, dims=1), b["mask"],
-                            K=b["K"])
-    assert (wrong["W_bar"] - w_bar).abs().sum() > 0.3 * w_bar.sum()
-
-
-def test_dnp_known_intrinsics_are_the_datasets(tiny_batch):
-    model = DepthPoseModel(DnPConfig.tiny())
-    assert torch.allclose(model.K, tiny_batch["K"][0].float())
-    rgb, mask = _views(size=64)
-    with pytest.raises(ValueError, match="64 x 64 but this model takes 32 x 32"):
-        model(rgb, mask)
-
-
-def test_dnp_points_are_detached_by_default():
-    rgb, mask = _views(k=2)
-    for detach in (True, False):
-        torch.manual_seed(0)
-        model = DepthPoseModel(DnPConfig.tiny(detach_coords=detach))
-        model(rgb, mask)["occupancy_logits"].sum().backward()
-        for net in (model.pose_net, model.depth_net.depth_head):
-            reached = any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
-            assert reached is (not detach)
 
 
 # ----------------------------------------------------------------------------- training
@@ -331,7 +204,6 @@ def test_training_loss_terms_equal_their_definitions_per_view(name):
     A wiring mistake (the field repeated in the wrong order, NOCS not centred) changes them."""
     import torch.nn.functional as F
 
-    from mva_tutorial.models.dnp import depth_loss, pose_loss
     from mva_tutorial.symmetry import coord_loss, spurious_loss
 
     torch.manual_seed(0)

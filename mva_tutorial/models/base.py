@@ -14,7 +14,7 @@ This module holds the common part, so that ``evaluate``, ``train`` and the noteb
 method alike: :class:`VolumeModel` (threshold buffer, :meth:`~VolumeModel.render`,
 :meth:`~VolumeModel.predict_occupancy`, :meth:`~VolumeModel.predict_voxels`,
 :meth:`~VolumeModel.synthesize`, the input checks) and :class:`ConfigIO` (``to_dict`` /
-``from_dict`` for the config dataclasses).
+``from_dict`` and the one field validator, :meth:`ConfigIO.check_fields`, of every config).
 """
 
 from __future__ import annotations
@@ -24,8 +24,16 @@ from dataclasses import asdict, fields, replace
 import torch
 from torch import nn
 
-from .._validate import check_finite, check_floating, check_mask, check_shape, value_checks_on
+from .._validate import (
+    check_finite,
+    check_floating,
+    check_mask,
+    check_positive_int,
+    check_shape,
+    value_checks_on,
+)
 from .renderer import VolumeRenderer
+from .unet2d import check_widths
 
 RENDER_FIELDS = ("volume_channels", "image_size", "ray_grid", "depth_samples", "near", "far",
                  "score_width", "decoder_width", "occlusion")
@@ -33,26 +41,27 @@ RENDER_FIELDS = ("volume_channels", "image_size", "ray_grid", "depth_samples", "
 
 
 class ConfigIO:
-    """Mixin for config dataclasses: JSON-friendly ``to_dict`` and a strict ``from_dict``.
+    """Mixin for config dataclasses: JSON-friendly ``to_dict``, a strict ``from_dict`` and the
+    one field validator of every model config (:meth:`check_fields`).
 
-    Subclasses are dataclasses whose tuple fields are listed in ``_tuple_fields``; they get
-    positive-int and renderer checks from :meth:`_check_common`.
+    Subclasses are dataclasses that list their width tuples in ``tuple_fields`` and their
+    positive-int fields in ``int_fields`` (class attributes, not dataclass fields), and call
+    :meth:`check_fields` in ``__post_init__``.
     """
 
-    _tuple_fields: tuple[str, ...] = ()
-    _int_fields: tuple[str, ...] = ()
+    tuple_fields: tuple[str, ...] = ()
+    int_fields: tuple[str, ...] = ()
 
-    def _check_common(self) -> None:
-        for name in self._tuple_fields:
-            value = tuple(int(w) for w in getattr(self, name))
-            if not value or min(value) < 1:
-                raise ValueError(f"{name} must be a non-empty list of positive ints, "
-                                 f"got {getattr(self, name)!r}")
-            setattr(self, name, value)
-        for name in self._int_fields:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive int, got {value!r}")
+    def check_fields(self) -> None:
+        """Check the fields shared by every model config, in place: each ``tuple_fields`` entry
+        becomes a non-empty tuple of positive ints (:func:`~.unet2d.check_widths`), each
+        ``int_fields`` entry a positive int (:func:`~mva_tutorial._validate.check_positive_int`:
+        ``TypeError`` for a ``bool`` or a non-integer, ``ValueError`` for 0), and ``0 < near <
+        far`` and ``threshold`` in ``[0, 1]`` hold (``ValueError``). Messages name the field."""
+        for name in self.tuple_fields:
+            setattr(self, name, check_widths(getattr(self, name), name))
+        for name in self.int_fields:
+            setattr(self, name, check_positive_int(getattr(self, name), name))
         if not 0 < self.near < self.far:
             raise ValueError(f"need 0 < near < far, got near={self.near}, far={self.far}")
         if not 0.0 <= self.threshold <= 1.0:
