@@ -28,14 +28,14 @@ _CHUNK = 2048  # points per scatter chunk: 2048 x 8 x 17 floats (1.1 MB) stay in
 _WIDE_POINTS_PER_CELL = 1.0  # a grid with more points than this x (R+1)^3 uses the wide buffer
 
 
-def _use_wide(n_points: int, r: int) -> bool:
+def uses_wide_buffer(n_points: int, r: int) -> bool:
     """Wide buffer + folds (fixed cost per grid) or direct corner adds (cost per point)?
     Measured on this CPU: the direct path is 3-4x faster at 7k points into a 32^3 grid and
     1.4x slower at 100k; they cross near (R+1)^3 = 36k points."""
     return n_points > _WIDE_POINTS_PER_CELL * (r + 1) ** 3
 
 
-def _one_thread(fn):
+def single_thread(fn):
     """Run ``fn`` with one intra-op CPU thread (restored afterwards, also on error).
 
     The splat is a few hundred small kernels (a few per chunk); with several OpenMP threads each
@@ -144,7 +144,7 @@ class _WideScatter(torch.autograd.Function):
     """
 
     @staticmethod
-    @_one_thread
+    @single_thread
     def forward(ctx, fw, feats, base, ridx, ranges, r, n_batch):
         c = feats.shape[1]
         out = feats.new_zeros(n_batch, c + 1, r, r, r)
@@ -153,7 +153,7 @@ class _WideScatter(torch.autograd.Function):
         rows_buf = feats.new_empty(_CHUNK, 8, c + 1)
         scratch = _fold_scratch(r, c + 1, feats)
         for b, s0, e0 in ranges:
-            wide = _use_wide(e0 - s0, r)
+            wide = uses_wide_buffer(e0 - s0, r)
             (buf if wide else grid).zero_()
             for s in range(s0, e0, _CHUNK):
                 e = min(s + _CHUNK, e0)
@@ -174,7 +174,7 @@ class _WideScatter(torch.autograd.Function):
         return out
 
     @staticmethod
-    @_one_thread
+    @single_thread
     def backward(ctx, grad_out):
         fw, feats, base, ridx = ctx.saved_tensors
         need_fw, need_feats = ctx.needs_input_grad[:2]
@@ -185,7 +185,7 @@ class _WideScatter(torch.autograd.Function):
         grid = feats.new_zeros(r + 2, r + 2, r + 2, c + 1)  # its border stays zero
         scratch = _fold_scratch(r, c + 1, feats)
         for b, s0, e0 in ctx.ranges:
-            wide = _use_wide(e0 - s0, r)
+            wide = uses_wide_buffer(e0 - s0, r)
             if wide:
                 _unfold(grad_out[b], r, buf, scratch)
             else:
@@ -206,7 +206,8 @@ class _WideScatter(torch.autograd.Function):
         return g_fw, g_feats, None, None, None, None, None
 
 
-def _splat(points, feats, group, r, point_w, skip=None):
+def splat_rows(points: torch.Tensor, feats: torch.Tensor, group: int, r: int,
+               point_w: torch.Tensor, skip: torch.Tensor | None = None) -> torch.Tensor:
     """Core: points ``(B, N, 3)``, feature rows ``feats (B*N // group, C)`` (point n reads row
     ``n // group``), per-point weights ``point_w (B, N)`` and optional ``skip (B, N)`` (points
     known to contribute nothing, gradients included). Returns ``(B, C+1, R, R, R)``."""

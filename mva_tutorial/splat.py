@@ -29,7 +29,7 @@ from collections.abc import Sequence
 
 import torch
 
-from ._scatter import _one_thread, _splat
+from ._scatter import single_thread, splat_rows
 from ._validate import (
     as_float_mask,
     check_finite,
@@ -41,14 +41,8 @@ from ._validate import (
     value_checks_on,
 )
 from .grid import sample_volume, to_grid_sample_coords
-from .symmetry import (
-    TYPES,
-    check_types,
-    closure,
-    closure_size,
-    foreground_index,
-    gather_pixels,
-)
+from .pixels import foreground_index, gather_pixels
+from .symmetry import TYPES, check_types, closure, closure_size
 
 __all__ = ["EPS", "aggregate", "cell_weights", "hat_weight", "lift", "sample_volume",
            "splat_points", "splat_points_reference", "to_grid_sample_coords"]
@@ -118,7 +112,7 @@ def _check_not_half(x: torch.Tensor, name: str) -> None:
                         f"indices are not exact in half precision): pass {name}.float()")
 
 
-@_one_thread
+@single_thread
 def splat_points(points: torch.Tensor, feats: torch.Tensor, weights: torch.Tensor,
                  resolution: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Sum-splat weighted point features into the voxel grid (trilinear weights).
@@ -150,7 +144,7 @@ def splat_points(points: torch.Tensor, feats: torch.Tensor, weights: torch.Tenso
     dtype = feats.dtype
     w = weights.to(dtype)
     skip = None if w.requires_grad else w == 0
-    out = _splat(points.to(dtype), feats.reshape(-1, c), 1, r, w, skip)
+    out = splat_rows(points.to(dtype), feats.reshape(-1, c), 1, r, w, skip)
     return out[:, :c], out[:, c:]
 
 
@@ -177,7 +171,7 @@ def splat_points_reference(points: torch.Tensor, feats: torch.Tensor, weights: t
     return grad[:, :c], grad[:, c:]
 
 
-@_one_thread
+@single_thread
 def lift(coords: torch.Tensor, probs: torch.Tensor, feats: torch.Tensor, masks: torch.Tensor,
          resolution: int, n_cont: int = 16,
          types: Sequence[str] = TYPES) -> tuple[torch.Tensor, torch.Tensor]:
@@ -246,7 +240,7 @@ def lift(coords: torch.Tensor, probs: torch.Tensor, feats: torch.Tensor, masks: 
     if skip is None and not m.requires_grad:
         skip = (m[..., None] == 0).expand(bk, n, m_tot)
     rows = rows.transpose(1, 2).reshape(bk * n, c)  # one row per (kept) pixel
-    out = _splat(pts.reshape(bk, n * m_tot, 3), rows, m_tot, r, pw.reshape(bk, -1),
+    out = splat_rows(pts.reshape(bk, n * m_tot, 3), rows, m_tot, r, pw.reshape(bk, -1),
                  None if skip is None else skip.reshape(bk, -1))
     out = out.view(b, k, c + 1, r, r, r)
     return out[:, :, :c], out[:, :, c:]

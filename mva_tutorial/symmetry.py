@@ -46,6 +46,7 @@ from ._validate import (
     check_shape,
 )
 from .grid import sample_distance_field
+from .pixels import foreground_index, gather_pixels
 
 TYPES: tuple[str, ...] = ("identity", "reflect_y", "rot2_z", "rot4_z", "rot_cont_z")
 
@@ -214,35 +215,6 @@ def _check_loss_inputs(coords, probs, mask, types):
     check_finite(coords, "coords")
     check_range(probs, "probs", 0.0, 1.0 + 1e-5, "probabilities P^g")
     return sizes
-
-
-def foreground_index(mask: torch.Tensor) -> torch.Tensor | None:
-    """Indices ``(N, n)`` of the non-zero entries of ``mask (N, P)``, padded per row.
-
-    Row i lists its foreground positions first (in increasing order), then background ones,
-    and every row keeps ``n`` = the largest foreground count, so gathering with it keeps all
-    of the foreground and drops most of the background (background pixels outnumber the
-    object's ten to one in a typical view). ``None`` when nothing would be dropped or when
-    ``mask`` requires grad (its zeros then still carry gradients). Used by the losses and by
-    :func:`mva_tutorial.splat.lift`, whose results do not change (padded entries have mask 0).
-    """
-    if mask.requires_grad:
-        return None
-    fg = mask != 0
-    n = int(fg.sum(1).max()) if fg.numel() else 0
-    if n >= mask.shape[1]:
-        return None
-    return torch.argsort((~fg).to(torch.uint8), dim=1, stable=True)[:, :max(n, 1)]
-
-
-def gather_pixels(x: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
-    """``x (B, ..., H*W)`` -> ``(B, ..., n)`` at ``idx (B, n)`` (``x`` itself when idx is None)."""
-    if idx is None:
-        return x
-    shape = x.shape[:-1]
-    flat = x.reshape(shape[0], -1, x.shape[-1])
-    out = flat.gather(2, idx[:, None, :].expand(-1, flat.shape[1], -1))
-    return out.reshape(*shape, idx.shape[1])
 
 
 def _foreground_mean(per_pixel: torch.Tensor, m: torch.Tensor) -> torch.Tensor:

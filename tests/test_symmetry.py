@@ -10,8 +10,6 @@ from mva_tutorial.symmetry import (
     closure,
     closure_size,
     coord_loss,
-    foreground_index,
-    gather_pixels,
     min_closure_distance,
     nearest_in_closure,
     spurious_loss,
@@ -260,17 +258,6 @@ def test_spurious_loss_value_matches_definition():
                 total += float(probs[b, g, i, j] * d)
     assert 0 < count < mask[:, 0].numel()
     assert math.isclose(float(loss), total / count, rel_tol=1e-10)
-
-
-def test_foreground_index_keeps_every_foreground_pixel():
-    mask = torch.tensor([[0, 1, 0, 1, 0, 0], [1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]).bool()
-    idx = foreground_index(mask)
-    assert idx.shape == (3, 2)
-    assert idx[0].tolist() == [1, 3] and idx[1, 0] == 0 and not mask[2, idx[2]].any()
-    x = torch.arange(18.0).reshape(3, 1, 6)
-    assert gather_pixels(x, idx)[0, 0].tolist() == [1.0, 3.0]
-    assert foreground_index(torch.ones(2, 4, dtype=torch.bool)) is None  # nothing to drop
-    assert foreground_index(torch.rand(2, 4, requires_grad=True)) is None  # zeros carry grads
 
 
 def test_spurious_loss_gradcheck():
