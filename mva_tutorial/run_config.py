@@ -18,8 +18,8 @@ import types
 from collections.abc import Mapping
 
 from ._validate import check_positive_int
-from .data import CONFIGS as DATASET_CONFIGS
-from .data import DatasetConfig
+from .data.config import CONFIGS as DATASET_CONFIGS
+from .data.config import DatasetConfig
 
 PRETRAIN_STEPS = 5000  # warm-up steps of the per-pixel networks at --config reduced
 

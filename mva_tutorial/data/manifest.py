@@ -4,8 +4,8 @@ A manifest is a JSON object with the dataset config's ``digest`` and an ``object
 entry names the object (``object_id``, ``category``, ``split``) and its file: ``file`` (a path
 relative to the dataset folder, never outside it), ``size`` (bytes) and ``sha256``. It is
 written last by every build (atomically), so it only ever lists complete files. These are the
-functions that read, check and write it; :mod:`mva_tutorial.data` builds and repairs datasets
-with them (and re-exports them).
+functions that read, check and write it and load an object's file against its entry;
+:mod:`mva_tutorial.data.procedural` builds and repairs datasets with them.
 """
 
 from __future__ import annotations
@@ -15,7 +15,10 @@ import json
 import os
 from pathlib import Path
 
-from ._validate import atomic_write_text
+import numpy as np
+
+from .._validate import atomic_write_text
+from .config import DatasetConfig, get_config
 
 SPLITS = ("train", "val", "test")
 
@@ -116,3 +119,27 @@ def manifest_hash(root: str | os.PathLike, split: str = "train") -> str:
     entries = sorted((o["file"], o["sha256"]) for o in manifest["objects"] if o["split"] == split)
     blob = json.dumps({"digest": manifest["digest"], "files": entries}).encode()
     return hashlib.sha256(blob).hexdigest()
+
+
+def check_manifest_config(root: str | os.PathLike, config: str | DatasetConfig) -> dict:
+    """The manifest of ``root``; ``ValueError`` unless it was built with ``config``."""
+    cfg = get_config(config)
+    manifest = load_manifest(root)
+    if manifest.get("digest") != cfg.digest():
+        raise ValueError(f"{root} holds a dataset of another config ({manifest.get('digest')} "
+                         f"!= {cfg.digest()} of {cfg.name!r}); pass another root or delete it")
+    return manifest
+
+
+def load_object(root: str | os.PathLike, entry: dict, verify: bool = True) -> dict:
+    """Load one object's arrays (name -> numpy array), checking its checksum against the
+    manifest entry; a missing or corrupt file is an error naming it and the repair."""
+    path = object_path(root, entry)
+    repair = ("`python -m mva_tutorial.data build` (with the dataset's --config) or "
+              "ensure_dataset rebuilds exactly the missing and damaged objects")
+    if not path.exists():
+        raise FileNotFoundError(f"dataset file {path} is missing; {repair}")
+    if verify and sha256_file(path) != entry["sha256"]:
+        raise ValueError(f"dataset file {path} is corrupt (checksum mismatch); {repair}")
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}

@@ -1,0 +1,44 @@
+"""``python -m mva_tutorial.data``: build, verify and repair a procedural dataset.
+
+Command line::
+
+    python -m mva_tutorial.data build [--config tiny|small|reduced] [--out DIR] [--workers 2]
+
+``--config`` takes a dataset name or a preset name of ``python -m mva_tutorial.train``
+(:func:`mva_tutorial.run_config.dataset_config`: ``reduced`` and ``small`` build the same
+data). ``build`` on an existing dataset verifies every file of the requested splits against the
+manifest (size and SHA-256) and rebuilds exactly the missing or damaged objects, naming each.
+A corrupt or missing file met while loading is reported by name, with this command as the fix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..run_config import dataset_config, preset_names
+from .config import CONFIGS
+from .manifest import SPLITS
+from .procedural import build
+
+
+def main(argv=None) -> int:
+    """The command line; 0 on success, 2 (one line on stderr) for a user's error."""
+    p = argparse.ArgumentParser(prog="python -m mva_tutorial.data", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    b = sub.add_parser("build", help="build, verify and repair a procedural dataset")
+    b.add_argument("--config", default="small", choices=sorted({*CONFIGS, *preset_names()}),
+                   help="the dataset, by its name or a training preset's (default: small)")
+    b.add_argument("--out", default=None, help="output folder (default: the cache)")
+    b.add_argument("--workers", type=int, default=2)
+    b.add_argument("--splits", default=",".join(SPLITS), help="comma-separated splits to build")
+    args = p.parse_args(argv)
+    try:
+        report = build(dataset_config(args.config), args.out, args.workers,
+                       tuple(args.splits.split(",")))
+    except (ValueError, OSError) as e:  # a user's error: one line, no traceback
+        print(f"mva_tutorial.data: error: {e}", file=sys.stderr)
+        return 2
+    print(report.summary())
+    return 0
