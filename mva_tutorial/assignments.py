@@ -17,7 +17,7 @@ of a check cell is removed, every output is cleared, and the exercise and check 
 the tag ``raises-exception``: nbval then accepts the ``NotImplementedError`` of an unfilled
 exercise, so a student notebook still runs from top to bottom (``pytest --nbval-lax
 <notebook>``) and stops only at its exercise cells. Notebooks without exercises are copied
-with their outputs cleared.
+with their outputs cleared. The markers and their parser are in :mod:`mva_tutorial.markers`.
 
 This is a small nbformat-only stand-in for ``nbgrader generate_assignment``, which reads the
 same markers and metadata (so instructors who use nbgrader can use it instead; see
@@ -39,14 +39,24 @@ from pathlib import Path
 import nbformat
 
 from ._validate import atomic_write_text
-from .paths import REPO_ROOT
+from .markers import (
+    BEGIN,
+    BEGIN_HIDDEN,
+    CODE_STUB,
+    END,
+    END_HIDDEN,
+    MARKDOWN_STUB,
+    MASTER_DIR,
+    nbgrader_meta,
+    strip_hidden_tests,
+    strip_solution,
+)
 
-BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
-BEGIN_HIDDEN, END_HIDDEN = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
-CODE_STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
-MARKDOWN_STUB = ("YOUR ANSWER HERE",)
+__all__ = ["BEGIN", "BEGIN_HIDDEN", "CODE_STUB", "END", "END_HIDDEN", "MARKDOWN_STUB",
+           "MASTER_DIR", "TAG", "StudentNotebook", "build", "main", "make_student_notebook",
+           "strip_hidden_tests", "strip_solution"]
+
 TAG = "raises-exception"
-MASTER_DIR = REPO_ROOT / "notebooks"
 
 
 @dataclass
@@ -64,63 +74,8 @@ def _where(name: str, index: int) -> str:
     return f"{name}, cell {index}"
 
 
-def strip_solution(source: str, cell_type: str = "code", where: str = "cell") -> tuple[str, int]:
-    """Replace every ``### BEGIN SOLUTION`` ... ``### END SOLUTION`` region by the stub.
-
-    Returns ``(new source, number of regions)``. The stub takes the indentation of the
-    ``BEGIN`` line, as nbgrader's ``ClearSolutions`` does. Unbalanced or nested markers raise
-    ``ValueError`` naming ``where``.
-    """
-    stub = CODE_STUB if cell_type == "code" else MARKDOWN_STUB
-    out, inside, regions = [], False, 0
-    for line in source.splitlines():
-        marker = line.strip()
-        if marker == BEGIN:
-            if inside:
-                raise ValueError(f"{where}: nested '{BEGIN}' (close the first region with "
-                                 f"'{END}')")
-            inside, regions = True, regions + 1
-            indent = line[: len(line) - len(line.lstrip())]
-            out += [indent + s for s in stub]
-        elif marker == END:
-            if not inside:
-                raise ValueError(f"{where}: '{END}' without a '{BEGIN}' before it")
-            inside = False
-        elif not inside:
-            out.append(line)
-    if inside:
-        raise ValueError(f"{where}: '{BEGIN}' is never closed by '{END}'")
-    return "\n".join(out), regions
-
-
-def strip_hidden_tests(source: str, where: str = "cell") -> tuple[str, int]:
-    """Remove every ``### BEGIN HIDDEN TESTS`` ... ``### END HIDDEN TESTS`` region (markers
-    included), as nbgrader's ``ClearHiddenTests`` does. Returns ``(new source, regions)``."""
-    out, inside, regions = [], False, 0
-    for line in source.splitlines():
-        marker = line.strip()
-        if marker == BEGIN_HIDDEN:
-            if inside:
-                raise ValueError(f"{where}: nested '{BEGIN_HIDDEN}'")
-            inside, regions = True, regions + 1
-        elif marker == END_HIDDEN:
-            if not inside:
-                raise ValueError(f"{where}: '{END_HIDDEN}' without a '{BEGIN_HIDDEN}' before it")
-            inside = False
-        elif not inside:
-            out.append(line)
-    if inside:
-        raise ValueError(f"{where}: '{BEGIN_HIDDEN}' is never closed by '{END_HIDDEN}'")
-    return "\n".join(out), regions
-
-
-def _nbgrader(cell) -> dict:
-    meta = cell.get("metadata", {}).get("nbgrader", {})
-    return meta if isinstance(meta, dict) else {}
-
-
 def _is_check_cell(cell) -> bool:
-    meta = _nbgrader(cell)
+    meta = nbgrader_meta(cell)
     return cell.cell_type == "code" and (bool(meta.get("grade")) and not meta.get("solution")
                                          or "checks.check_" in cell.source)
 
@@ -144,7 +99,7 @@ def make_student_notebook(nb: nbformat.NotebookNode, name: str = "notebook"
         if cell.cell_type == "code":
             cell.outputs, cell.execution_count = [], None
         src, regions = strip_solution(cell.source, cell.cell_type, _where(name, i))
-        meta = _nbgrader(cell)
+        meta = nbgrader_meta(cell)
         if regions:
             if not meta.get("solution"):
                 raise ValueError(

@@ -33,7 +33,7 @@ from pathlib import Path
 import nbformat
 
 from ._validate import atomic_write_text
-from .assignments import MARKDOWN_STUB, MASTER_DIR, strip_solution
+from .markers import MARKDOWN_STUB, MASTER_DIR, nbgrader_meta, strip_solution
 
 COLUMNS = ("student", "grade_id", "points", "max_points", "message")
 RESULT = "@@mva-grade@@ "  # the line of the subprocess's stdout that carries its result
@@ -51,18 +51,13 @@ class Item:
     stub: str = ""  # what the student copy holds in place of the solution
 
 
-def _meta(cell) -> dict:
-    meta = cell.get("metadata", {}).get("nbgrader", {})
-    return meta if isinstance(meta, dict) else {}
-
-
 def course_items(source: str | Path = MASTER_DIR) -> list[Item]:
     """The graded cells of the master notebooks in ``source``, in notebook order."""
     items = []
     for path in sorted(Path(source).glob("[0-9][0-9]_*.ipynb")):
         cells = nbformat.read(path, as_version=4).cells
         for i, cell in enumerate(cells):
-            meta = _meta(cell)
+            meta = nbgrader_meta(cell)
             if not meta.get("solution"):
                 continue
             gid = str(meta["grade_id"])
@@ -71,12 +66,12 @@ def course_items(source: str | Path = MASTER_DIR) -> list[Item]:
                 items.append(Item(path.name, gid, float(meta.get("points", 0)), "written",
                                   stub=stub))
                 continue
-            check = next((c for c in cells[i + 1:] if _meta(c).get("grade_id") ==
+            check = next((c for c in cells[i + 1:] if nbgrader_meta(c).get("grade_id") ==
                           f"check_{gid}"), None)
             if check is None:
                 raise ValueError(f"{path.name}: exercise {gid!r} has no check cell "
                                  f"'check_{gid}'")
-            items.append(Item(path.name, gid, float(_meta(check).get("points", 0)), "code",
+            items.append(Item(path.name, gid, float(nbgrader_meta(check).get("points", 0)), "code",
                               check=check.source, stub=stub))
     return items
 
@@ -170,7 +165,7 @@ def grade_student(folder: Path, items: list[Item], timeout: float = 60.0,
         if isinstance(cells, str):
             row["message"] = cells
             continue
-        cell = next((c for c in cells if _meta(c).get("grade_id") == item.grade_id), None)
+        cell = next((c for c in cells if nbgrader_meta(c).get("grade_id") == item.grade_id), None)
         if cell is None:
             row["message"] = f"no cell with grade_id {item.grade_id!r} in {item.notebook}"
             continue

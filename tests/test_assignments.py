@@ -169,26 +169,6 @@ def test_student_build_strips_every_solution(tmp_path):
                 assert "raises-exception" not in tags and s.source == m.source
 
 
-def test_stub_keeps_the_indentation_and_markdown_gets_a_text_stub():
-    src = "def f(x):\n    y = 1\n    ### BEGIN SOLUTION\n    return x + y\n    ### END SOLUTION\n"
-    out, n = assignments.strip_solution(src)
-    assert n == 1
-    assert out == "def f(x):\n    y = 1\n    # YOUR CODE HERE\n    raise NotImplementedError()"
-    md, n = assignments.strip_solution("Why?\n### BEGIN SOLUTION\nBecause.\n### END SOLUTION",
-                                       "markdown")
-    assert (md, n) == ("Why?\nYOUR ANSWER HERE", 1)
-
-
-@pytest.mark.parametrize("src, message", [
-    ("### BEGIN SOLUTION\nx = 1\n", "never closed"),
-    ("x = 1\n### END SOLUTION\n", "without a"),
-    ("### BEGIN SOLUTION\n### BEGIN SOLUTION\n### END SOLUTION\n", "nested"),
-])
-def test_unbalanced_markers_are_refused(src, message):
-    with pytest.raises(ValueError, match=message):
-        assignments.strip_solution(src, where="nb.ipynb, cell 3")
-
-
 def test_solution_regions_need_nbgrader_metadata_and_masters_are_never_overwritten(tmp_path):
     nb = nbformat.v4.new_notebook()
     nb.cells = [nbformat.v4.new_code_cell("def f():\n    ### BEGIN SOLUTION\n    return 1\n"
