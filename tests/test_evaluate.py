@@ -18,6 +18,7 @@ from mva_tutorial import evaluate as E
 from mva_tutorial.data import MVADataset
 from mva_tutorial.methods import build_model
 from mva_tutorial.pretrained import save_checkpoint
+from mva_tutorial.run_config import preset
 from mva_tutorial.shapes import CATEGORIES
 
 torch.set_num_threads(1)
@@ -68,26 +69,6 @@ def test_subset_indices_takes_the_first_objects_of_every_category(tiny_test):
     assert len(E.subset_indices(tiny_test)) == len(tiny_test)
     with pytest.raises(ValueError, match="per_category"):
         E.subset_indices(tiny_test, per_category=0)
-
-
-def test_evaluate_methods_with_k_views_equals_a_k_view_dataset(tiny_test):
-    model = _model("ours")
-    res = E.evaluate_methods({"ours": model}, tiny_test, views=(2, 5), indices=[0, 1, 2],
-                             verbose=False)
-    assert set(res["ours"]) == {2, 5}
-    for k in (2, 5):
-        ref = E.evaluate_model(model, MVADataset("test", k, 5, config="tiny"), limit=3)
-        for key in ("iou", "l1x100", "psnr", "ssim"):
-            np.testing.assert_allclose(res["ours"][k][key], ref[key], rtol=1e-5, atol=1e-6)
-        assert res["ours"][k]["category"] == ref["category"]
-    with pytest.raises(ValueError, match="views"):
-        E.evaluate_methods({"ours": model}, tiny_test, views=(0, 2), verbose=False)
-
-
-def test_a_model_of_another_size_is_refused_with_the_reason(tiny_test):
-    big = build_model("r2n2", "default")
-    with pytest.raises(ValueError, match="--config"):
-        E.evaluate_methods({"r2n2": big}, tiny_test, views=(1,), indices=[0], verbose=False)
 
 
 def test_load_models_skips_missing_checkpoints_with_one_line_each(ckpt_dir, capsys):
@@ -160,8 +141,8 @@ def test_reproduce_tables_with_train_retrains_every_method_first(tmp_path, monke
     s = E.reproduce_tables(tmp_path / "res", train=True, methods=("ours", "dnp"), views=(1,),
                            checkpoints=tmp_path / "ck", config="tiny", limit=2,
                            order_per_category=0, verbose=False)
-    assert calls == [("ours", "reduced", train.RUN_CONFIGS["reduced"]["steps"]),
-                     ("dnp", "reduced", train.RUN_CONFIGS["reduced"]["steps"])]
+    assert calls == [("ours", "reduced", preset("reduced").steps),
+                     ("dnp", "reduced", preset("reduced").steps)]
     assert s["evaluated"] == ["dnp", "ours"] and s["missing"] == [] and s["objects"] == 2
     json.dumps(s)  # the summary goes into summary.json
 
@@ -196,33 +177,6 @@ def test_cli_unknown_method_and_device_are_one_line(tmp_path, capsys):
     assert "unknown method 'foo'" in capsys.readouterr().err
     assert E.main(["--device", "gpu", "--out", str(tmp_path)]) == 2
     assert "not a torch device" in capsys.readouterr().err
-
-
-@pytest.mark.filterwarnings("ignore:divide by zero:RuntimeWarning")  # PSNR of a perfect render
-def test_image_metrics_match_their_definitions(tiny_test):
-    """L1 x100, PSNR and SSIM of the novel views against values computed here from their
-    definitions: a perfect render gives L1 0 and SSIM 1; a known distortion gives the L1 and
-    PSNR (data range 1, averaged over the views) of the formula."""
-    model = _model("ours")
-    batch = torch.utils.data.default_collate([tiny_test[i] for i in range(2)])
-    gt = batch["novel_rgb"]  # (B, V, 3, H, W)
-    rendered = {"views": gt}
-    model.render = lambda volume, K, cam2world: rendered["views"]  # instance attribute only
-    res = E._batch_metrics(model, batch, image_metrics=True)
-    np.testing.assert_allclose(res["l1x100"], 0.0, atol=1e-6)
-    np.testing.assert_allclose(res["ssim"], 1.0, atol=1e-6)
-    rendered["views"] = 0.8 * gt + 0.15  # still in [0, 1], so the clamp changes nothing
-    res = E._batch_metrics(model, batch, image_metrics=True)
-    err = (rendered["views"] - gt).double()
-    l1 = 100 * err.abs().mean((1, 2, 3, 4))
-    psnr = (10 * torch.log10(1.0 / err.pow(2).mean((2, 3, 4)))).mean(1)
-    np.testing.assert_allclose(res["l1x100"], l1.numpy(), rtol=1e-5)
-    np.testing.assert_allclose(res["psnr"], psnr.numpy(), rtol=1e-5)
-    assert all(0 < s < 1 for s in res["ssim"])
-    rendered["views"] = gt + 2.0  # out of range: clamped to white before any metric
-    res = E._batch_metrics(model, batch, image_metrics=True)
-    np.testing.assert_allclose(res["l1x100"], (100 * (1 - gt).mean((1, 2, 3, 4))).numpy(),
-                               rtol=1e-5)
 
 
 class _FixedProbs:
@@ -264,6 +218,17 @@ def test_cli_with_no_checkpoint_at_all_exits_non_zero_and_writes_nothing(tmp_pat
 
 
 def test_cli_unknown_config_is_refused_before_out_is_made(tmp_path, capsys):
-    assert E.main(["--config", "huge", "--out", str(tmp_path / "out")]) == 2
-    assert "unknown dataset config 'huge'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        E.main(["--config", "huge", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "invalid choice: 'huge'" in err
+    assert "'reduced', 'small', 'tiny'" in err  # the presets of every --config
     assert not (tmp_path / "out").exists()
+
+
+def test_a_preset_name_evaluates_its_data(tmp_path, ckpt_dir):
+    """A preset name evaluates its preset's data (tiny: the tiny dataset), as in train."""
+    s = E.reproduce_tables(tmp_path / "res", methods=("ours",), views=(1,),
+                           checkpoints=ckpt_dir, config="tiny", limit=1, order_per_category=0,
+                           verbose=False, workers=1)
+    assert s["config"] == "tiny" and s["evaluated"] == ["ours"]

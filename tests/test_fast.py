@@ -1,4 +1,4 @@
-"""The fast path (mva_tutorial.fast, eval_workers): the same numbers as the plain path."""
+"""The fast path (mva_tutorial.fast): the same numbers as the plain path."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import torch
 
 from mva_tutorial import fast
 from mva_tutorial.camera import intrinsics, sample_cameras
-from mva_tutorial.eval_workers import split_batches
 from mva_tutorial.models.renderer import VolumeRenderer, ray_depths, ray_points, sample_frustum
 
 
@@ -95,15 +94,6 @@ def test_thread_tuner_picks_the_faster_and_restores(monkeypatch):
     assert torch.get_num_threads() == before
 
 
-@pytest.mark.parametrize("n, bs, parts", [(130, 4, 2), (8, 4, 2), (5, 4, 3), (3, 4, 2), (0, 4, 2)])
-def test_split_batches_keeps_batches_whole(n, bs, parts):
-    idx = list(range(100, 100 + n))
-    out = split_batches(idx, bs, parts)
-    assert sum(out, []) == idx
-    assert all(len(p) % bs == 0 for p in out[:-1])
-    assert len(out) <= parts
-
-
 def _tiny_batch(b=2, k=2, v=2, h=32, r=16, dtype=torch.float64):
     g = torch.Generator().manual_seed(0)
     mask = torch.zeros(b, k, 1, h, h, dtype=torch.bool)
@@ -187,29 +177,3 @@ def test_fast_step_autocast_runs_and_stays_close(method):
     for n in ref:
         assert abs(float(terms[n].detach()) - float(ref[n])) < 0.02, n
     assert all(p.grad is not None for p in net.parameters() if p.requires_grad)
-
-
-def test_parallel_evaluation_equals_the_serial_one():
-    """Two worker processes (one thread each) give the serial evaluation's per-object lists,
-    in the same order."""
-    from mva_tutorial import evaluate as E
-    from mva_tutorial.data import MVADataset
-    from mva_tutorial.eval_workers import evaluate_methods_parallel
-    from mva_tutorial.methods import build_model
-
-    torch.manual_seed(0)
-    models = {"ours": build_model("ours", "tiny").eval()}
-    dataset = MVADataset("test", n_views=5, n_novel=5, config="tiny")
-    idx = list(range(min(6, len(dataset))))
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        serial = E.evaluate_methods(models, dataset, (1, 3), idx, batch_size=2, verbose=False)
-    finally:
-        torch.set_num_threads(before)
-    par = evaluate_methods_parallel(models, ("test", 5, 5, "tiny"), (1, 3), idx, batch_size=2,
-                                    workers=2, verbose=False)
-    for k in (1, 3):
-        assert par["ours"][k]["object_id"] == serial["ours"][k]["object_id"]
-        for key in ("iou", "l1x100", "psnr", "ssim"):
-            assert par["ours"][k][key] == serial["ours"][k][key], key

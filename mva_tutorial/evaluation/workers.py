@@ -18,8 +18,10 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 
-import numpy as np
 import torch
+
+from ..data import MVADataset
+from .scoring import evaluate_methods, format_means
 
 __all__ = ["evaluate_methods_parallel", "split_batches"]
 
@@ -40,9 +42,6 @@ def split_batches(indices: Sequence[int], batch_size: int, parts: int) -> list[l
 
 def _evaluate_part(models: dict, dataset_args: tuple, views, indices, device, batch_size,
                    image_metrics) -> dict:
-    from .data import MVADataset
-    from .evaluate import evaluate_methods
-
     torch.set_num_threads(1)
     split, n_views, n_novel, config = dataset_args
     dataset = MVADataset(split, n_views=n_views, n_novel=n_novel, config=config, build=False)
@@ -54,7 +53,7 @@ def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence
                               indices: Sequence[int], device="cpu", batch_size: int = 4,
                               image_metrics: bool = True, workers: int = 2,
                               verbose: bool = True) -> dict:
-    """:func:`~mva_tutorial.evaluate.evaluate_methods` over ``workers`` processes.
+    """:func:`~mva_tutorial.evaluation.scoring.evaluate_methods` over ``workers`` processes.
 
     Args:
         dataset_args: ``(split, n_views, n_novel, config)`` of the
@@ -83,11 +82,7 @@ def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence
                     merged.setdefault(key, []).extend(v)
             results[name][k] = merged
             if verbose:
-                msg = f"  {name} views={k}: IoU {np.mean(merged['iou']):.3f}"
-                if image_metrics:
-                    msg += (f"  L1x100 {np.mean(merged['l1x100']):.2f}  PSNR "
-                            f"{np.mean(merged['psnr']):.2f}  SSIM {np.mean(merged['ssim']):.3f}")
-                print(msg, flush=True)
+                print(format_means(name, k, merged, image_metrics), flush=True)
     if verbose:
         print(f"  {len(models)} methods x {len(indices)} objects in {time.time() - t0:.0f} s "
               f"({len(parts)} worker processes, 1 thread each)", flush=True)

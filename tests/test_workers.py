@@ -1,0 +1,43 @@
+"""Tests for mva_tutorial.evaluation.workers: whole batches per worker, and the parallel
+evaluation's per-object numbers equal to the serial one's."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from mva_tutorial.evaluation.workers import evaluate_methods_parallel, split_batches
+
+
+@pytest.mark.parametrize("n, bs, parts", [(130, 4, 2), (8, 4, 2), (5, 4, 3), (3, 4, 2), (0, 4, 2)])
+def test_split_batches_keeps_batches_whole(n, bs, parts):
+    idx = list(range(100, 100 + n))
+    out = split_batches(idx, bs, parts)
+    assert sum(out, []) == idx
+    assert all(len(p) % bs == 0 for p in out[:-1])
+    assert len(out) <= parts
+
+
+def test_parallel_evaluation_equals_the_serial_one():
+    """Two worker processes (one thread each) give the serial evaluation's per-object lists,
+    in the same order."""
+    from mva_tutorial.data import MVADataset
+    from mva_tutorial.evaluation.scoring import evaluate_methods
+    from mva_tutorial.methods import build_model
+
+    torch.manual_seed(0)
+    models = {"ours": build_model("ours", "tiny").eval()}
+    dataset = MVADataset("test", n_views=5, n_novel=5, config="tiny")
+    idx = list(range(min(6, len(dataset))))
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        serial = evaluate_methods(models, dataset, (1, 3), idx, batch_size=2, verbose=False)
+    finally:
+        torch.set_num_threads(before)
+    par = evaluate_methods_parallel(models, ("test", 5, 5, "tiny"), (1, 3), idx, batch_size=2,
+                                    workers=2, verbose=False)
+    for k in (1, 3):
+        assert par["ours"][k]["object_id"] == serial["ours"][k]["object_id"]
+        for key in ("iou", "l1x100", "psnr", "ssim"):
+            assert par["ours"][k][key] == serial["ours"][k][key], key
