@@ -27,7 +27,7 @@ import numbers
 import numpy as np
 import torch
 
-from ._validate import check_shape
+from ._validate import check_positive_int, check_resolution, check_shape
 
 ELEVATION_RANGE_DEG = (-20.0, 40.0)
 OFFSET_RANGE = 0.1
@@ -56,7 +56,13 @@ def _finite(xp, x, name: str) -> None:
         raise ValueError(f"{name} contains NaN or inf")
 
 
-def _check_K(K, xp) -> None:
+def check_intrinsics(K, xp=None) -> None:
+    """``ValueError`` unless ``K (..., 3, 3)`` (numpy or torch; ``xp`` the namespace, inferred
+    when None) is finite with non-zero focal lengths and invertible: a pinhole matrix.
+
+    >>> check_intrinsics(intrinsics(64))  # silent when K is a pinhole matrix
+    """
+    xp = (torch if isinstance(K, torch.Tensor) else np) if xp is None else xp
     check_shape(_meta(K), "K", ("...", 3, 3))
     _finite(xp, K, "K")
     diag = K.detach() if xp is torch else K
@@ -68,7 +74,14 @@ def _check_K(K, xp) -> None:
                          "use intrinsics()")
 
 
-def _check_cam2world(c2w, xp) -> None:
+def check_cam2world(c2w, xp=None) -> None:
+    """``ValueError`` unless ``c2w (..., 4, 4)`` (numpy or torch; ``xp`` inferred when None) is
+    finite with a rotation (orthonormal, determinant +1) in ``[..., :3, :3]``: a rigid,
+    right-handed camera-to-world.
+
+    >>> check_cam2world(np.eye(4))
+    """
+    xp = (torch if isinstance(c2w, torch.Tensor) else np) if xp is None else xp
     check_shape(_meta(c2w), "cam2world", ("...", 4, 4))
     _finite(xp, c2w, "cam2world")
     R = c2w[..., :3, :3].detach() if xp is torch else c2w[..., :3, :3]
@@ -102,10 +115,9 @@ def intrinsics(resolution: int, fov_deg: float = FOV_DEG) -> np.ndarray:
     >>> float(K[0, 2]), float(K[1, 2]), round(float(K[0, 0]), 2)
     (32.0, 32.0, 87.92)
     """
-    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
-        raise TypeError(f"resolution must be an int, got {type(resolution).__name__}")
-    if resolution < 1 or not 0 < fov_deg < 180:
-        raise ValueError(f"need resolution >= 1 and 0 < fov_deg < 180, got {resolution}, {fov_deg}")
+    resolution = check_resolution(resolution)
+    if not 0 < fov_deg < 180:
+        raise ValueError(f"need 0 < fov_deg < 180, got {fov_deg}")
     f = (resolution / 2) / math.tan(math.radians(fov_deg) / 2)
     c = resolution / 2
     return np.array([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
@@ -122,7 +134,7 @@ def scale_intrinsics(K: Array, sx: float, sy: float | None = None) -> Array:
         if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
             raise ValueError(f"{name} must be a finite number > 0 (the resize factor), got {v!r}")
     xp, (K,) = _common(K)
-    _check_K(K, xp)
+    check_intrinsics(K, xp)
     if xp is torch:
         return torch.diag(torch.tensor([sx, sy, 1.0], dtype=K.dtype, device=K.device)) @ K
     return np.diag([sx, sy, 1.0]) @ K
@@ -206,7 +218,7 @@ def camera_params_from_cam2world(cam2world, distance: float = DISTANCE) -> dict:
     At elevation +-90 the azimuth is read from the camera's right axis ``(-sin a, cos a, 0)``.
     """
     xp, (c2w,) = _common(cam2world)
-    _check_cam2world(c2w, xp)
+    check_cam2world(c2w, xp)
     back, right, centre = c2w[..., :3, 2], c2w[..., :3, 0], c2w[..., :3, 3]
     az = xp.arctan2(back[..., 1], back[..., 0]) if xp is np else torch.atan2(back[..., 1],
                                                                              back[..., 0])
@@ -251,11 +263,7 @@ def pixel_grid(H: int, W: int, like: Array | None = None) -> Array:
 
     numpy float64, or a tensor of ``like``'s dtype and device when ``like`` is a tensor.
     """
-    for name, n in (("H", H), ("W", W)):
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-            raise TypeError(f"{name} must be an int (a number of pixels), got {n!r}")
-    if H < 1 or W < 1:
-        raise ValueError(f"need H, W >= 1, got {H}, {W}")
+    H, W = check_positive_int(H, "H"), check_positive_int(W, "W")  # pixel rows, columns
     if isinstance(like, torch.Tensor):
         kw = {"dtype": like.dtype if like.is_floating_point() else torch.float64,
               "device": like.device}
@@ -283,8 +291,8 @@ def project(points_world: Array, K: Array, cam2world: Array) -> tuple[Array, Arr
     """
     xp, (p, K, c2w) = _common(points_world, K, cam2world)
     check_shape(_meta(p), "points_world", ("...", 3))
-    _check_K(K, xp)
-    _check_cam2world(c2w, xp)
+    check_intrinsics(K, xp)
+    check_cam2world(c2w, xp)
     _finite(xp, p, "points_world")
     R, t = c2w[..., :3, :3], c2w[..., :3, 3]
     cam = ((p - t)[..., None, :] @ R)[..., 0, :]  # (..., 3) = R^T (p - t)
@@ -305,8 +313,8 @@ def unproject(pixels: Array, depth: Array, K: Array, cam2world: Array) -> Array:
     """
     xp, (uv, d, K, c2w) = _common(pixels, depth, K, cam2world)
     check_shape(_meta(uv), "pixels", ("...", 2))
-    _check_K(K, xp)
-    _check_cam2world(c2w, xp)
+    check_intrinsics(K, xp)
+    check_cam2world(c2w, xp)
     _finite(xp, uv, "pixels")
     _finite(xp, d, "depth")
     ones = xp.ones_like(uv[..., :1])

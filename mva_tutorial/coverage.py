@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-from ._validate import check_finite, check_floating, check_shape
+from ._validate import check_finite, check_floating, check_positive_int, check_shape
 from .splat import aggregate, lift
 from .symmetry import KNOWN_TYPES
 
@@ -115,8 +115,7 @@ def evidence_outside(w_bar, occupancy, dilate: int = 0) -> float:
     occ = _as_grid(occupancy, "occupancy").astype(bool)
     if occ.shape != w.shape:
         raise ValueError(f"W_bar {w.shape} and occupancy {occ.shape} must have the same grid")
-    if isinstance(dilate, bool) or not isinstance(dilate, int) or dilate < 0:
-        raise ValueError(f"dilate must be an int >= 0, got {dilate!r}")
+    dilate = check_positive_int(dilate, "dilate", minimum=0)
     if dilate:
         occ = ndimage.binary_dilation(occ, structure=_TWENTY_SIX, iterations=dilate)
     total = w.sum()
@@ -173,13 +172,6 @@ def ground_truth_lift(item: Mapping, use_symmetry: bool = False,
     return v_k[0], w_k[0]
 
 
-def _check_views(n_views, k: int) -> int:
-    if isinstance(n_views, bool) or not isinstance(n_views, int) or not 1 <= n_views <= k:
-        raise ValueError(f"n_views must be an int from 1 to {k} (the item's views), "
-                         f"got {n_views!r}")
-    return n_views
-
-
 def aggregate_ground_truth(item: Mapping, n_views: int, use_symmetry: bool = False,
                            n_cont: int = 16, eps: float = EVIDENCE_EPS) -> dict:
     """Aggregate the first ``n_views`` views of ``item`` (ground-truth NOCS, RGB features).
@@ -193,7 +185,7 @@ def aggregate_ground_truth(item: Mapping, n_views: int, use_symmetry: bool = Fal
         ``"identity"`` or the item's). Arrays are numpy, indexed ``[..., i, j, k]`` = (x, y, z).
     """
     it = _check_item(item)
-    n = _check_views(n_views, it["nocs"].shape[0])
+    n = check_positive_int(n_views, "n_views (the item's views)", maximum=it["nocs"].shape[0])
     sub = dict(it, nocs=it["nocs"][:n], rgb=it["rgb"][:n], mask=it["mask"][:n])
     v_k, w_k = ground_truth_lift(sub, use_symmetry, n_cont)
     v_bar, w_bar = aggregate(v_k[None], w_k[None])  # (1, 3, R, R, R), (1, 1, R, R, R)
@@ -221,7 +213,8 @@ def coverage_curve(items: Sequence[Mapping], use_symmetry: bool = False,
     if len(items) == 0:
         raise ValueError("items is empty; pass at least one MVADataset item")
     k_min = min(_check_item(it)["nocs"].shape[0] for it in items)
-    v = k_min if max_views is None else _check_views(max_views, k_min)
+    v = (k_min if max_views is None
+         else check_positive_int(max_views, "max_views (the items' views)", maximum=k_min))
     cov, out, far = (np.zeros((len(items), v)) for _ in range(3))
     for i, item in enumerate(items):
         _, w_k = ground_truth_lift(item, use_symmetry, n_cont)

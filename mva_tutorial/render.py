@@ -40,7 +40,7 @@ import torch
 import trimesh
 
 from . import camera
-from ._validate import check_shape
+from ._validate import check_resolution, check_shape
 
 AMBIENT = 0.55  # ambient light intensity
 LIGHT_INTENSITY = 1.6  # directional light attached to the camera
@@ -195,10 +195,7 @@ def _check_inputs(mesh, cam2world, K, resolution):
         raise TypeError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
     if len(mesh.faces) == 0:
         raise ValueError("mesh has no faces")
-    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
-        raise TypeError(f"resolution must be an int, got {type(resolution).__name__}")
-    if resolution < 1:
-        raise ValueError(f"resolution must be >= 1, got {resolution}")
+    check_resolution(resolution)
     T = np.asarray(cam2world.detach().cpu() if isinstance(cam2world, torch.Tensor)
                    else cam2world, dtype=np.float64)
     K = np.asarray(K.detach().cpu() if isinstance(K, torch.Tensor) else K, dtype=np.float64)
@@ -206,8 +203,8 @@ def _check_inputs(mesh, cam2world, K, resolution):
         T = T[None]
     check_shape(torch.empty(T.shape, device="meta"), "cam2world", ("V", 4, 4))
     check_shape(torch.empty(K.shape, device="meta"), "K", (3, 3))
-    camera._check_cam2world(T, np)
-    camera._check_K(K, np)
+    camera.check_cam2world(T, np)
+    camera.check_intrinsics(K, np)
     return T, K, int(resolution)
 
 

@@ -36,11 +36,13 @@ from ._validate import (
     check_floating,
     check_mask,
     check_nonempty,
+    check_positive_int,
     check_range,
+    check_resolution,
     check_shape,
     value_checks_on,
 )
-from .grid import sample_volume, to_grid_sample_coords
+from .grid import cell_centers_1d, sample_volume, to_grid_sample_coords
 from .pixels import foreground_index, gather_pixels
 from .symmetry import TYPES, check_types, closure, closure_size
 
@@ -49,12 +51,6 @@ __all__ = ["EPS", "aggregate", "cell_weights", "hat_weight", "lift", "sample_vol
 
 EPS = 1e-6
 """Floor of the view-summed weight W in :func:`aggregate` (cells with less read as empty)."""
-
-def _check_resolution(resolution) -> int:
-    if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 1:
-        raise ValueError(f"resolution must be a positive int (cells per axis), got {resolution!r}")
-    return resolution
-
 
 def hat_weight(x: torch.Tensor, centers: torch.Tensor, resolution: int) -> torch.Tensor:
     """The 1-D splat weight ``max(0, 1 - R |x - c|)`` of points ``x`` for cell centres ``c``.
@@ -65,7 +61,7 @@ def hat_weight(x: torch.Tensor, centers: torch.Tensor, resolution: int) -> torch
     Convention: centres are ``-0.5 + (i + 0.5) / R`` in centred canonical coordinates; the hat
     is 1 at its own centre and reaches 0 at the neighbouring centres.
     """
-    _check_resolution(resolution)
+    check_resolution(resolution)
     return (1.0 - resolution * (x - centers).abs()).clamp_min(0.0)
 
 
@@ -75,10 +71,10 @@ def cell_weights(points: torch.Tensor, resolution: int) -> torch.Tensor:
     A naive teaching/reference version (memory ``N R^3``; use it for a handful of points only).
     Entry ``[b, n, i, j, k]`` is ``prod_d max(0, 1 - R |x_d - c_d|)`` for cell ``(i, j, k)``.
     """
-    r = _check_resolution(resolution)
+    r = check_resolution(resolution)
     check_shape(points, "points", ("B", "N", 3))
     check_floating(points, "points")
-    c = -0.5 + (torch.arange(r, dtype=points.dtype, device=points.device) + 0.5) / r
+    c = cell_centers_1d(r, points.dtype, points.device)  # (R,)
     wx, wy, wz = (hat_weight(points[..., d, None], c, r) for d in range(3))  # (B, N, R) each
     return wx[..., :, None, None] * wy[..., None, :, None] * wz[..., None, None, :]
 
@@ -139,7 +135,7 @@ def splat_points(points: torch.Tensor, feats: torch.Tensor, weights: torch.Tenso
     >>> W.shape, float(W[0, 0, 1, 0, 1]), float(W.sum())
     (torch.Size([1, 1, 2, 2, 2]), 1.0, 1.0)
     """
-    r = _check_resolution(resolution)
+    r = check_resolution(resolution)
     c = _check_points(points, feats, weights)["C"]
     dtype = feats.dtype
     w = weights.to(dtype)
@@ -158,7 +154,7 @@ def splat_points_reference(points: torch.Tensor, feats: torch.Tensor, weights: t
     ``align_corners=False, padding_mode="zeros"`` through :func:`mva_tutorial.grid.sample_volume`).
     Not differentiable itself (used for tests and the benchmark).
     """
-    r = _check_resolution(resolution)
+    r = check_resolution(resolution)
     c = _check_points(points, feats, weights)["C"]
     b = points.shape[0]
     w = weights.detach().to(feats.dtype)[..., None]
@@ -197,7 +193,7 @@ def lift(coords: torch.Tensor, probs: torch.Tensor, feats: torch.Tensor, masks: 
     closure points, never copied per point. Detaching coords/probs (the paper's default) is up
     to the caller; the result is differentiable in all four tensors.
     """
-    r = _check_resolution(resolution)
+    r = check_resolution(resolution)
     types = check_types(types)  # a bare string, unknown or repeated types: errors
     for t in types:
         closure_size(t, n_cont)
@@ -209,8 +205,7 @@ def lift(coords: torch.Tensor, probs: torch.Tensor, feats: torch.Tensor, masks: 
     if sizes["G"] != len(types):
         raise ValueError(f"coords has G={sizes['G']} types but types={tuple(types)} has "
                          f"{len(types)}; pass the types the network predicts, in order")
-    if not isinstance(n_cont, int) or isinstance(n_cont, bool) or n_cont < 1:
-        raise ValueError(f"n_cont must be a positive int, got {n_cont!r}")
+    check_positive_int(n_cont, "n_cont")
     for x, name in ((coords, "coords"), (feats, "feats")):
         check_floating(x, name)
         _check_finite_fast(x, name)

@@ -42,6 +42,7 @@ from ._validate import (
     check_finite,
     check_floating,
     check_nonempty,
+    check_positive_int,
     check_range,
     check_shape,
 )
@@ -83,10 +84,8 @@ def check_types(types) -> tuple[str, ...]:
     return types
 
 
-def _check_n(n) -> None:
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"n (n_cont: the points sampled on the circle of rot_cont_z) must be a "
-                         f"positive int, got {n!r}")
+def _check_n(n) -> int:
+    return check_positive_int(n, "n (n_cont: the points sampled on the circle of rot_cont_z)")
 
 
 def closure_size(sym: str, n: int = 16) -> int:
@@ -116,8 +115,8 @@ def symmetry_matrices(sym: str, n: int = 16, dtype=torch.float32, device=None) -
     a point p is ``{A_m p}``.
     """
     _check_type(sym)
-    if sym == "rot_cont_z" and (not isinstance(n, int) or n < 1):
-        raise ValueError(f"n (continuous-symmetry samples) must be a positive int, got {n!r}")
+    if sym == "rot_cont_z":
+        _check_n(n)
     eye = torch.eye(3, dtype=dtype, device=device)
     if sym == "identity":
         return eye[None]

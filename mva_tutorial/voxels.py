@@ -31,7 +31,8 @@ import torch
 import trimesh
 from scipy.spatial import cKDTree
 
-from ._validate import check_shape
+from ._validate import check_positive_int, check_resolution, check_shape
+from .grid import cell_centers_1d
 
 _PAIR_CHUNK = 1_000_000  # (triangle, cell) pairs processed at once
 
@@ -41,14 +42,6 @@ def _check_array(x, name: str, expected) -> np.ndarray:
     x = np.asarray(x)
     check_shape(torch.empty(x.shape, device="meta"), name, expected)
     return x
-
-
-def _check_resolution(resolution: int) -> int:
-    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
-        raise TypeError(f"resolution must be an int, got {type(resolution).__name__}")
-    if resolution < 1:
-        raise ValueError(f"resolution must be >= 1, got {resolution}")
-    return int(resolution)
 
 
 def _check_mesh(mesh) -> trimesh.Trimesh:
@@ -69,14 +62,14 @@ def _check_mesh(mesh) -> trimesh.Trimesh:
 
 def cell_centers(resolution: int = 32) -> np.ndarray:
     """Centres of all cells, ``(R, R, R, 3)`` float64, ``[i, j, k]`` = x, y, z (see Convention)."""
-    r = _check_resolution(resolution)
-    c = -0.5 + (np.arange(r) + 0.5) / r
+    r = check_resolution(resolution)
+    c = cell_centers_1d(r, torch.float64).numpy()  # (R,)
     return np.stack(np.meshgrid(c, c, c, indexing="ij"), axis=-1)
 
 
 def grid_to_points(indices, resolution: int = 32) -> np.ndarray:
     """Cell indices ``(..., 3)`` (int, order i, j, k) -> their centres ``(..., 3)`` float64."""
-    r = _check_resolution(resolution)
+    r = check_resolution(resolution)
     idx = _check_array(indices, "indices", ("...", 3))
     if not np.issubdtype(idx.dtype, np.integer):
         raise TypeError(f"indices must be integers, got {idx.dtype}")
@@ -89,7 +82,7 @@ def points_to_grid_index(points, resolution: int = 32) -> np.ndarray:
     Cell ``i`` covers ``[-0.5 + i / R, -0.5 + (i + 1) / R)``. Points outside the cube get
     indices outside ``[0, R - 1]``; keep ``((idx >= 0) & (idx < R)).all(-1)`` to drop them.
     """
-    r = _check_resolution(resolution)
+    r = check_resolution(resolution)
     p = _check_array(points, "points", ("...", 3)).astype(np.float64)
     if not np.isfinite(p).all():
         raise ValueError("points contains NaN or inf")
@@ -248,7 +241,7 @@ def voxelize_in_box(mesh: trimesh.Trimesh, origin, size: float, resolution: int)
     surface crosses the cell (exact triangle-box test). Parts outside the box are ignored.
     """
     mesh = _check_mesh(mesh)
-    r = _check_resolution(resolution)
+    r = check_resolution(resolution)
     origin = _check_array(origin, "origin", (3,)).astype(np.float64)
     if not (np.isfinite(origin).all() and np.isfinite(size) and size > 0):
         raise ValueError(f"need a finite origin and size > 0, got origin={origin}, size={size}")
@@ -281,8 +274,7 @@ def _sample_with_faces(mesh: trimesh.Trimesh, n: int, seed: int):
 def sample_surface(mesh: trimesh.Trimesh, n: int, seed: int = 0) -> np.ndarray:
     """``n`` points ``(n, 3)`` float64, area-uniform on the surface; same seed, same points."""
     mesh = _check_mesh(mesh)
-    if n < 1:
-        raise ValueError(f"n must be >= 1, got {n}")
+    n = check_positive_int(n, "n")
     return _sample_with_faces(mesh, n, seed)[0]
 
 
@@ -299,9 +291,8 @@ def distance_field(
     0.004 at the default on a normalised mesh. ``surface_distance_reference`` is exact.
     """
     mesh = _check_mesh(mesh)
-    r = _check_resolution(resolution)
-    if n_samples < 12:
-        raise ValueError(f"n_samples must be >= 12, got {n_samples}")
+    r = check_resolution(resolution)
+    n_samples = check_positive_int(n_samples, "n_samples", minimum=12)
     centres = cell_centers(r).reshape(-1, 3)
     coarse = _sample_with_faces(mesh, max(n_samples // 12, 1), seed)[0]
     dist, _ = cKDTree(coarse).query(centres, k=1)

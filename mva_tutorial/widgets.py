@@ -20,8 +20,11 @@ from collections.abc import Mapping
 import ipywidgets as widgets
 import matplotlib.pyplot as plt
 import numpy as np
+import torch
 
+from ._validate import check_positive_int
 from .coverage import aggregate_ground_truth
+from .grid import cell_centers_1d
 from .viz import set_axes_equal
 
 __all__ = ["coverage_text", "draw_aggregation", "draw_method_comparison", "iou_text",
@@ -47,7 +50,7 @@ def plot_evidence_cells(ax, result: Mapping, show_missing: bool = True, size: fl
     if v_bar.shape != (3, r, r, r) or surf.shape != ev.shape:
         raise ValueError(f"result must hold V_bar (3, R, R, R) and evidence/surface (R, R, R), "
                          f"got {v_bar.shape}, {ev.shape}, {surf.shape}")
-    centre = -0.5 + (np.arange(r) + 0.5) / r
+    centre = cell_centers_1d(r, torch.float64).numpy()  # (R,)
     if show_missing:
         i, j, k = np.nonzero(surf & ~ev)
         ax.scatter(centre[i], centre[j], centre[k], s=size / 5, c="0.75", alpha=0.6,
@@ -125,8 +128,7 @@ def view_count_explorer(item: Mapping, n_views: int = 4, use_symmetry: bool = Fa
         raise ValueError("item must be an MVADataset item (a dict with 'nocs', 'rgb', 'mask', "
                          "'occupancy' and 'symmetry')")
     k = len(item["nocs"])
-    if isinstance(n_views, bool) or not isinstance(n_views, int) or not 1 <= n_views <= k:
-        raise ValueError(f"n_views must be an int from 1 to {k}, got {n_views!r}")
+    check_positive_int(n_views, "n_views", maximum=k)
     aggregate_ground_truth(item, 1, use_symmetry, n_cont)  # validate the item before any widget
     slider = widgets.IntSlider(value=n_views, min=1, max=k, step=1, description="views",
                                continuous_update=False)
@@ -206,7 +208,7 @@ def iou_text(ious: Mapping[str, float], n_views: int) -> str:
 
 def _draw_cells(ax, occ: np.ndarray, color: str) -> None:
     r = occ.shape[0]
-    centre = -0.5 + (np.arange(r) + 0.5) / r
+    centre = cell_centers_1d(r, torch.float64).numpy()  # (R,)
     i, j, k = np.nonzero(_surface_cells(occ))
     ax.scatter(centre[i], centre[j], centre[k], s=4, color=color, marker="s", alpha=0.8,
                depthshade=True, edgecolors="none")
@@ -263,8 +265,7 @@ def method_comparison_explorer(models: Mapping, item: Mapping, n_views: int = 4,
         raise ValueError("models must be a non-empty dict {name: model} (load them with "
                          "mva_tutorial.evaluate.load_models)")
     k = min(5, len(item["rgb"]))
-    if isinstance(n_views, bool) or not isinstance(n_views, int) or not 1 <= n_views <= k:
-        raise ValueError(f"n_views must be an int from 1 to {k}, got {n_views!r}")
+    check_positive_int(n_views, "n_views", maximum=k)
     if not 0 <= novel < len(item["novel_cam2world"]):
         raise ValueError(f"novel must be in 0..{len(item['novel_cam2world']) - 1}, got {novel}")
     slider = widgets.IntSlider(value=n_views, min=1, max=k, step=1, description="views",

@@ -171,6 +171,8 @@ def test_bad_inputs_raise_clear_errors():
         cov.aggregate_ground_truth(item, 6)
     with pytest.raises(ValueError, match="n_views"):
         cov.aggregate_ground_truth(item, 0)
+    with pytest.raises(TypeError, match="n_views.*must be an int, got bool"):
+        cov.aggregate_ground_truth(item, True)  # True is not a count
     with pytest.raises(ValueError, match="unknown"):
         cov.aggregate_ground_truth(dict(item, symmetry="unknown"), 1, use_symmetry=True)
     assert cov.aggregate_ground_truth(dict(item, symmetry="unknown"), 1)["coverage"] > 0
@@ -188,6 +190,8 @@ def test_bad_inputs_raise_clear_errors():
         cov.surface_coverage(np.full((4, 4, 4), np.nan), np.zeros((4, 4, 4), bool))
     with pytest.raises(ValueError, match="dilate"):
         cov.evidence_outside(np.zeros((4, 4, 4)), np.zeros((4, 4, 4), bool), dilate=-1)
+    with pytest.raises(TypeError, match="dilate"):
+        cov.evidence_outside(np.zeros((4, 4, 4)), np.zeros((4, 4, 4), bool), dilate=1.0)
     with pytest.raises(ValueError, match="empty"):
         cov.coverage_curve([])
     bad = dict(item, nocs=item["nocs"].clone())

@@ -167,8 +167,11 @@ def test_bad_input_errors():
         splat_points(bad, feats, w, 4)
     with pytest.raises(ValueError, match="feats"):
         splat_points(pts, feats.masked_fill(feats > 0, float("nan")), w, 4)
-    for res in (0, -3, 2.0, True, "8"):
-        with pytest.raises(ValueError, match="resolution"):
+    for res in (0, -3):
+        with pytest.raises(ValueError, match="resolution must be >= 1"):
+            splat_points(pts, feats, w, res)
+    for res in (2.0, True, "8"):  # not a count: the type is wrong
+        with pytest.raises(TypeError, match="resolution must be an int"):
             splat_points(pts, feats, w, res)
     with pytest.raises(ValueError, match="feats"):
         splat_points(pts, feats[:, :4], w, 4)

@@ -76,6 +76,8 @@ def test_explorer_validates_its_arguments():
     item = _box_item()
     with pytest.raises(ValueError, match="n_views"):
         W.view_count_explorer(item, n_views=6)
+    with pytest.raises(TypeError, match="n_views must be an int, got bool"):
+        W.view_count_explorer(item, n_views=True)
     with pytest.raises(ValueError, match="unknown"):
         W.view_count_explorer(dict(item, symmetry="unknown"), use_symmetry=True)
     assert W.coverage_text(0.831, 1, True) == ("coverage: 83.1 % of surface cells (1 view, "

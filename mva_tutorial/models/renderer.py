@@ -32,7 +32,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._validate import check_finite, check_floating, check_shape
+from .._validate import check_finite, check_floating, check_positive_int, check_shape
 from ..camera import camera_rays, scale_intrinsics
 from ..fast import cached_corners, gather_frustum
 from ..grid import to_grid_sample_coords
@@ -209,8 +209,10 @@ class VolumeRenderer(nn.Module):
         super().__init__()
         if not 0 < near < far:
             raise ValueError(f"need 0 < near < far, got near={near}, far={far}")
-        if min(image_size, ray_grid, depth_samples) < 1:
-            raise ValueError("image_size, ray_grid and depth_samples must be positive")
+        for name, value in (("channels", channels), ("image_size", image_size),
+                            ("ray_grid", ray_grid), ("depth_samples", depth_samples),
+                            ("score_width", score_width), ("decoder_width", decoder_width)):
+            check_positive_int(value, name)
         self.channels, self.image_size, self.ray_grid = channels, image_size, ray_grid
         self.depth_samples, self.near, self.far = depth_samples, float(near), float(far)
         self.score_net = DepthScoreNet(channels, score_width, occlusion=occlusion,
