@@ -87,7 +87,8 @@ def forbid(exercise: str, fn: Callable | None = None) -> Iterator[list[str]]:
     """Within the block, the names of :data:`FORBIDDEN[exercise]` raise :class:`ReferenceUsed`.
 
     Yields the list of forbidden names the block called (a student who catches the error still
-    fails: the checker looks at the list).
+    fails: the checker looks at the list); ``fn`` itself being one of them (the package's
+    answer handed in as the student's function) counts as a call.
     """
     hits: list[str] = []
     patched: list[tuple[object, str, object]] = []
@@ -100,6 +101,8 @@ def forbid(exercise: str, fn: Callable | None = None) -> Iterator[list[str]]:
                 owner, attr, original = _resolve(spec)
             except (ImportError, AttributeError):
                 continue
+            if fn is not None and (original is fn or original is getattr(fn, "__func__", None)):
+                hits.append(spec.replace(":", "."))  # the reference itself, handed in
             stand_in = _stand_in(spec, hits)
             patched.append((owner, attr, original))
             setattr(owner, attr, stand_in)
