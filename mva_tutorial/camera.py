@@ -128,6 +128,9 @@ def scale_intrinsics(K: Array, sx: float, sy: float | None = None) -> Array:
 
     With pixel centres at integer + 0.5, image coordinates simply scale:
     ``fx, cx -> sx * fx, sx * cx`` and ``fy, cy -> sy * fy, sy * cy``. ``K`` is ``(..., 3, 3)``.
+
+    >>> bool(np.allclose(scale_intrinsics(intrinsics(64), 0.5), intrinsics(32)))
+    True
     """
     sy = sx if sy is None else sy
     for name, v in (("sx", sx), ("sy", sy)):
@@ -148,6 +151,10 @@ def look_at(eye, target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0)) -> np.ndarray:
     to ``up``) the roll is undetermined; then the world axis least aligned with the view
     direction is used as up (so a camera looking straight down the z axis has image up =
     world +x, the limit of ``cam2world_from_params`` at azimuth 180, elevation 90).
+
+    >>> T = look_at(np.array([2.0, 0.0, 0.0]), np.zeros(3))  # on +x, looking at the origin
+    >>> (T[:3, 2] + 0.0).tolist(), T[:3, 3].tolist()  # the camera's +z points away from it
+    ([1.0, 0.0, 0.0], [2.0, 0.0, 0.0])
     """
     eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
     for name, v in (("eye", eye), ("target", target), ("up", up)):
@@ -262,6 +269,9 @@ def pixel_grid(H: int, W: int, like: Array | None = None) -> Array:
     """Pixel centres ``(H, W, 2)``: ``[i, j] = (u, v) = (j + 0.5, i + 0.5)`` (row 0 at top).
 
     numpy float64, or a tensor of ``like``'s dtype and device when ``like`` is a tensor.
+
+    >>> pixel_grid(2, 3)[1, 2].tolist()  # row 1, column 2: (u, v) = (2.5, 1.5)
+    [2.5, 1.5]
     """
     H, W = check_positive_int(H, "H"), check_positive_int(W, "W")  # pixel rows, columns
     if isinstance(like, torch.Tensor):

@@ -19,7 +19,11 @@ from ._validate import check_finite, check_floating, check_shape
 
 
 def to_grid_sample_coords(points: torch.Tensor) -> torch.Tensor:
-    """Centred canonical points ``(..., 3)`` (x, y, z) -> grid_sample coordinates 2 (z, y, x)."""
+    """Centred canonical points ``(..., 3)`` (x, y, z) -> grid_sample coordinates 2 (z, y, x).
+
+    >>> to_grid_sample_coords(torch.tensor([0.25, 0.0, -0.5])).tolist()
+    [-1.0, 0.0, 0.5]
+    """
     return 2.0 * points.flip(-1)
 
 
@@ -51,6 +55,10 @@ def sample_volume(volume: torch.Tensor, points: torch.Tensor,
 
     Convention: points are centred canonical coordinates (x, y, z) in the voxel-grid convention
     of the module docstring; sampling is exact at cell centres.
+
+    >>> vol = torch.arange(8.0).reshape(1, 1, 2, 2, 2)  # value 4 i + 2 j + k in cell (i, j, k)
+    >>> sample_volume(vol, torch.tensor([[[0.25, -0.25, 0.25], [0.0, 0.0, 0.0]]])).tolist()
+    [[[5.0], [3.5]]]
     """
     sizes = check_shape(volume, "volume", ("B", "C", "R", "R", "R"))
     check_shape(points, "points", ("B", "N", 3), sizes)

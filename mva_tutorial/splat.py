@@ -60,6 +60,9 @@ def hat_weight(x: torch.Tensor, centers: torch.Tensor, resolution: int) -> torch
 
     Convention: centres are ``-0.5 + (i + 0.5) / R`` in centred canonical coordinates; the hat
     is 1 at its own centre and reaches 0 at the neighbouring centres.
+
+    >>> hat_weight(torch.tensor([0.0, 0.125]), torch.tensor(0.125), resolution=4).tolist()
+    [0.5, 1.0]
     """
     check_resolution(resolution)
     return (1.0 - resolution * (x - centers).abs()).clamp_min(0.0)
@@ -70,6 +73,9 @@ def cell_weights(points: torch.Tensor, resolution: int) -> torch.Tensor:
 
     A naive teaching/reference version (memory ``N R^3``; use it for a handful of points only).
     Entry ``[b, n, i, j, k]`` is ``prod_d max(0, 1 - R |x_d - c_d|)`` for cell ``(i, j, k)``.
+
+    >>> cell_weights(torch.zeros(1, 1, 3), resolution=2).flatten().tolist()  # the grid's centre
+    [0.125, 0.125, 0.125, 0.125, 0.125, 0.125, 0.125, 0.125]
     """
     r = check_resolution(resolution)
     check_shape(points, "points", ("B", "N", 3))
@@ -257,6 +263,12 @@ def aggregate(v_k: torch.Tensor, w_k: torch.Tensor,
     Convention: the division uses ``W_bar.clamp_min(EPS)`` (:data:`EPS` = 1e-6), so a cell no
     view saw is exactly 0 (never NaN) and cells with ``W_bar >= EPS`` hold the exact average.
     The result does not depend on the order of the views.
+
+    >>> v_k = torch.tensor([2.0, 6.0]).reshape(1, 2, 1, 1, 1, 1)  # two views, one cell
+    >>> w_k = torch.tensor([1.0, 3.0]).reshape(1, 2, 1, 1, 1, 1)
+    >>> v_bar, w_bar = aggregate(v_k, w_k)
+    >>> float(v_bar), float(w_bar)  # (2 + 6) / (1 + 3), 1 + 3
+    (2.0, 4.0)
     """
     sizes = check_shape(v_k, "V_k", ("B", "K", "C", "R", "R", "R"))
     check_shape(w_k, "W_k", ("B", "K", 1, "R", "R", "R"), sizes)

@@ -113,6 +113,9 @@ def symmetry_matrices(sym: str, n: int = 16, dtype=torch.float32, device=None) -
 
     Every type here is linear (a reflection or rotation through the origin), so the closure of
     a point p is ``{A_m p}``.
+
+    >>> symmetry_matrices("reflect_y")[1].diagonal().tolist()  # the mirror y -> -y
+    [1.0, -1.0, 1.0]
     """
     _check_type(sym)
     if sym == "rot_cont_z":
@@ -137,6 +140,9 @@ def closure(points: torch.Tensor, sym: str, n: int = 16) -> torch.Tensor:
 
     M = 1, 2, 2, 4, n for the types of :data:`TYPES` (4 for ``reflect_xy``); index 0 is the
     point itself and, for ``rot_cont_z``, point i is the rotation by ``2 pi i / n`` about z.
+
+    >>> closure(torch.tensor([[0.25, 0.5, 0.0]]), "reflect_y").tolist()  # (N, M, 3)
+    [[[0.25, 0.5, 0.0], [0.25, -0.5, 0.0]]]
     """
     check_shape(points, "points", ("...", 3))
     check_floating(points, "points")
@@ -167,6 +173,10 @@ def min_closure_distance(pred: torch.Tensor, target: torch.Tensor, sym: str) -> 
     For ``rot_cont_z`` the closure of ``pred`` is a whole circle about z, and the distance is
     analytic: in (radius, height) coordinates it is the distance between
     ``(r_pred, z_pred)`` and ``(r_target, z_target)``. Its gradient stays finite on the z axis.
+
+    >>> p, t = torch.tensor([[0.25, 0.0, 0.0]]), torch.tensor([[-0.25, 0.0, 0.0]])
+    >>> [min_closure_distance(p, t, sym).tolist() for sym in ("identity", "rot2_z")]
+    [[0.5], [0.0]]
     """
     _check_pair(pred, target, sym)
     check_finite(pred, "pred")
@@ -186,6 +196,10 @@ def nearest_in_closure(pred: torch.Tensor, target: torch.Tensor, sym: str) -> to
     Its distance to ``target`` is :func:`min_closure_distance`. For ``rot_cont_z`` it is
     ``pred`` rotated about z to the target's azimuth (``pred`` itself where the target lies on
     the z axis). Not meant for gradients (the choice of the closure point is discrete).
+
+    >>> nearest_in_closure(torch.tensor([[0.25, 0.0, 0.0]]), torch.tensor([[-0.25, 0.0, 0.5]]),
+    ...                    "rot2_z").tolist()  # the half-turn of the prediction
+    [[-0.25, 0.0, 0.0]]
     """
     _check_pair(pred, target, sym)
     target = target.to(pred.dtype)
@@ -322,6 +336,9 @@ def orbit_representative(points: torch.Tensor, sym: str, n: int = 16) -> torch.T
     ``rot_cont_z`` it picks the best of the ``n`` sampled rotations, so two points of one circle
     get representatives up to ``pi / n`` of azimuth apart (the exact one would be
     ``(sqrt(x^2 + y^2), 0, z)``).
+
+    >>> orbit_representative(torch.tensor([[0.25, 0.5, 0.0], [-0.5, 0.25, 0.0]]), "rot4_z").tolist()
+    [[0.5, -0.25, 0.0], [0.5, -0.25, 0.0]]
     """
     c = closure(points, sym, n)  # (..., M, 3)
     score = c[..., 0] + 1e-3 * c[..., 1]

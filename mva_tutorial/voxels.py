@@ -61,14 +61,22 @@ def _check_mesh(mesh) -> trimesh.Trimesh:
 
 
 def cell_centers(resolution: int = 32) -> np.ndarray:
-    """Centres of all cells, ``(R, R, R, 3)`` float64, ``[i, j, k]`` = x, y, z (see Convention)."""
+    """Centres of all cells, ``(R, R, R, 3)`` float64, ``[i, j, k]`` = x, y, z (see Convention).
+
+    >>> cell_centers(2)[1, 0, 1].tolist()  # cell (1, 0, 1) of a 2^3 grid
+    [0.25, -0.25, 0.25]
+    """
     r = check_resolution(resolution)
     c = cell_centers_1d(r, torch.float64).numpy()  # (R,)
     return np.stack(np.meshgrid(c, c, c, indexing="ij"), axis=-1)
 
 
 def grid_to_points(indices, resolution: int = 32) -> np.ndarray:
-    """Cell indices ``(..., 3)`` (int, order i, j, k) -> their centres ``(..., 3)`` float64."""
+    """Cell indices ``(..., 3)`` (int, order i, j, k) -> their centres ``(..., 3)`` float64.
+
+    >>> grid_to_points(np.array([0, 1, 3]), resolution=4).tolist()
+    [-0.375, -0.125, 0.375]
+    """
     r = check_resolution(resolution)
     idx = _check_array(indices, "indices", ("...", 3))
     if not np.issubdtype(idx.dtype, np.integer):
@@ -81,6 +89,9 @@ def points_to_grid_index(points, resolution: int = 32) -> np.ndarray:
 
     Cell ``i`` covers ``[-0.5 + i / R, -0.5 + (i + 1) / R)``. Points outside the cube get
     indices outside ``[0, R - 1]``; keep ``((idx >= 0) & (idx < R)).all(-1)`` to drop them.
+
+    >>> points_to_grid_index(np.array([[0.0, -0.49, 0.6]]), resolution=4).tolist()  # z outside
+    [[2, 0, 4]]
     """
     r = check_resolution(resolution)
     p = _check_array(points, "points", ("...", 3)).astype(np.float64)
@@ -239,6 +250,10 @@ def voxelize_in_box(mesh: trimesh.Trimesh, origin, size: float, resolution: int)
     Cell ``(i, j, k)`` covers ``origin + size * ([i, i+1], [j, j+1], [k, k+1]) / R``; indexed
     ``[x, y, z]``. Occupied = centre inside (per-piece 3-axis ray parity, see module doc) or
     surface crosses the cell (exact triangle-box test). Parts outside the box are ignored.
+
+    >>> box = trimesh.creation.box(extents=(0.5, 0.5, 0.5))
+    >>> bool(voxelize_in_box(box, (-0.25, -0.25, -0.25), 0.5, 4).all())  # the box fills its cube
+    True
     """
     mesh = _check_mesh(mesh)
     r = check_resolution(resolution)
@@ -260,6 +275,10 @@ def voxelize(mesh: trimesh.Trimesh, resolution: int = 32) -> np.ndarray:
 
     Works on open and non-watertight meshes and on unions of overlapping closed parts.
     About 0.1 s for a 10k-face mesh at R = 32.
+
+    >>> occ = voxelize(trimesh.creation.box(extents=(0.5, 0.5, 0.5)), resolution=8)
+    >>> occ.shape, bool(occ[4, 4, 4]), bool(occ[0, 0, 0])  # the centre is inside, a corner not
+    ((8, 8, 8), True, False)
     """
     return voxelize_in_box(mesh, np.full(3, -0.5), 1.0, resolution)
 
@@ -272,7 +291,12 @@ def _sample_with_faces(mesh: trimesh.Trimesh, n: int, seed: int):
 
 
 def sample_surface(mesh: trimesh.Trimesh, n: int, seed: int = 0) -> np.ndarray:
-    """``n`` points ``(n, 3)`` float64, area-uniform on the surface; same seed, same points."""
+    """``n`` points ``(n, 3)`` float64, area-uniform on the surface; same seed, same points.
+
+    >>> pts = sample_surface(trimesh.creation.box(extents=(0.5, 0.5, 0.5)), 100, seed=0)
+    >>> pts.shape, float(np.abs(pts).max(1).min())  # every point on a face: max |coordinate| 0.25
+    ((100, 3), 0.25)
+    """
     mesh = _check_mesh(mesh)
     n = check_positive_int(n, "n")
     return _sample_with_faces(mesh, n, seed)[0]
@@ -289,6 +313,10 @@ def distance_field(
     is as accurate, and a query there costs much more). Samples lie on the surface, so the
     result is never below the true distance and exceeds it by the sampling error, about
     0.004 at the default on a normalised mesh. ``surface_distance_reference`` is exact.
+
+    >>> d = distance_field(trimesh.creation.box(extents=(0.5, 0.5, 0.5)), 8, n_samples=2000)
+    >>> d.shape, d.dtype, round(float(d[0, 0, 0]), 2)  # corner cell: about sqrt(3) * 0.1875 away
+    ((8, 8, 8), dtype('float32'), 0.34)
     """
     mesh = _check_mesh(mesh)
     r = check_resolution(resolution)
@@ -309,6 +337,10 @@ def surface_distance_reference(mesh: trimesh.Trimesh, points) -> np.ndarray:
 
     Every point against every triangle with ``trimesh.triangles.closest_point``; for tests
     (needs no rtree, unlike ``trimesh.proximity``).
+
+    >>> box = trimesh.creation.box(extents=(0.5, 0.5, 0.5))
+    >>> surface_distance_reference(box, np.array([[0.0, 0.0, 0.5]])).tolist()
+    [0.25]
     """
     mesh = _check_mesh(mesh)
     pts = _check_array(points, "points", (None, 3)).astype(np.float64)

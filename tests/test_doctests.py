@@ -24,7 +24,9 @@ MODULES = _modules_with_examples()
 
 
 def test_some_modules_have_examples():
-    assert {"mva_tutorial.symmetry", "mva_tutorial.paper_numbers"} <= set(MODULES)
+    geometry = {"mva_tutorial." + m for m in ("camera", "grid", "pixels", "splat", "symmetry",
+                                             "voxels", "models.unet2d")}
+    assert geometry | {"mva_tutorial.paper_numbers"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)
