@@ -25,7 +25,8 @@ from torch import nn
 from mva_tutorial import data
 from mva_tutorial.analysis import type_costs
 from mva_tutorial.methods import build_model, warmup_loss
-from mva_tutorial.models.unet2d import UNet2D, _groups
+from mva_tutorial.models.unet2d import UNet2D
+from mva_tutorial.models.unet2d import group_norm_groups as _groups
 from mva_tutorial.train import TrainConfig, _batches, validate_warmup
 
 
