@@ -6,10 +6,10 @@ the package's own implementation, and either prints one line::
 
     check_closure: passed (4 cases: every type, batches, n=5, z axis)
 
-or raises :class:`CheckFailed` (an ``AssertionError``) that says which input, what was
-expected against what came back, and, for the common mistakes (unnormalised weights, wrong
+or raises :class:`CheckFailed` (an ``AssertionError``) that says which input, the expected
+value against the one returned, and, for the common mistakes (unnormalised weights, wrong
 axis order, division by zero in empty cells, choosing a threshold on the test split, ...),
-what probably went wrong. The checks are pure functions of the student's function: no files,
+the likely cause. The checks are pure functions of the student's function: no files,
 no data set, a fraction of a second each.
 
 =================  ==========  ==========================================================
@@ -37,6 +37,12 @@ Every checker takes ``hidden=True`` for other random cases (the graded copies' h
 tests), and runs the student's function under :func:`forbid`: the package's answer to the
 exercise (and library functions its text forbids, such as ``torch.softmax`` for compositing)
 then raise "use your own implementation".
+
+Layout: this package's face is the names above; its modules are :mod:`.core` (CheckFailed,
+Mistake, compare and the messages), :mod:`.guard` (FORBIDDEN, forbid and ``call``, which
+runs the student's function under the guard), and the checkers by topic, :mod:`.symmetry`
+(01), :mod:`.geometry` (02, 07, 08), :mod:`.volume` (03, 04, 06, 07) and :mod:`.models`
+(03, 05, 09).
 """
 
 from __future__ import annotations
