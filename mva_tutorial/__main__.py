@@ -5,7 +5,9 @@
 - ``selfcheck``: a tiny end-to-end check (a render, the symmetry losses, the splat against its
   grid_sample-adjoint reference) that runs in seconds.
 - ``reproduce``: the main job. Builds the small dataset if it is missing, runs the self-check,
-  evaluates the shipped checkpoints that exist and writes ``results/``.
+  evaluates the shipped checkpoints that exist and writes ``results/``. ``--config`` names the
+  preset as in ``train`` and ``evaluate`` (``reduced``, its alias ``small``, or ``tiny`` with
+  ``--checkpoints DIR``); ``--train`` retrains every method at that preset first.
 - ``book --out DIR [--notebooks 01,03]``: executes the notebooks in fresh kernels and writes the
   tutorial as a static site, one HTML page per notebook with its figures and ``DIR/index.html``
   (``mva_tutorial.book``).
@@ -20,6 +22,7 @@ import time
 from pathlib import Path
 
 from .paths import cache_dir, checkpoint_dir
+from .run_config import dataset_config, preset, preset_names
 from .version import __version__
 
 
@@ -85,13 +88,20 @@ def selfcheck(verbose: bool = True) -> dict:
     return results
 
 
-def reproduce(out: str = "results", train: bool = False) -> int:
-    """The main job: build the small dataset if missing, self-check, evaluate, write results."""
+def reproduce(out: str = "results", train: bool = False, config: str = "reduced",
+              checkpoints: str | None = None) -> int:
+    """The main job: build the preset's dataset if missing, self-check, evaluate the
+    checkpoints in ``checkpoints`` (default: the shipped ones), write ``out``; ``train``
+    retrains them at the preset ``config`` first. Returns the exit status."""
     import tempfile
 
     from . import data
     from ._validate import atomic_write_text
 
+    run = preset(config)  # ValueError naming the presets
+    if checkpoints is None and run.name != "reduced" and train:
+        raise ValueError(f"--train --config {config} needs --checkpoints DIR: the shipped "
+                         "checkpoints in data_small/checkpoints are the reduced ones")
     t0 = time.time()
     out_dir = Path(out)
     try:  # fail now, with the reason, not after minutes of work
@@ -100,7 +110,7 @@ def reproduce(out: str = "results", train: bool = False) -> int:
     except OSError as e:
         raise OSError(f"cannot write the results to --out {out} ({e.strerror or e})") from e
     print("[1/3] dataset")
-    root = data.ensure_dataset("small")
+    root = data.ensure_dataset(dataset_config(run).name)
     manifest = data.load_manifest(root)
     print(f"  {len(manifest['objects'])} objects in {root}")
     print("[2/3] self-check")
@@ -108,7 +118,8 @@ def reproduce(out: str = "results", train: bool = False) -> int:
     print("[3/3] evaluation")
     from . import evaluate
 
-    evaluated = evaluate.reproduce_tables(out_dir, train=train)
+    evaluated = evaluate.reproduce_tables(out_dir, train=train, config=run.name,
+                                          train_config=run.name, checkpoints=checkpoints)
     summary = {"version": __version__, "dataset": root.name, "objects": len(manifest["objects"]),
                "selfcheck": checks, "evaluated": evaluated,
                "seconds": round(time.time() - t0, 1)}
@@ -131,6 +142,12 @@ def main(argv=None) -> int:
     r = sub.add_parser("reproduce", help="the main job: data, checks, evaluation, results/")
     r.add_argument("--out", default="results")
     r.add_argument("--train", action="store_true", help="retrain the methods first")
+    r.add_argument("--config", default="reduced", choices=preset_names(),
+                   help="the preset, as in python -m mva_tutorial.train: reduced (default; its "
+                        "alias small) or tiny (with --checkpoints)")
+    r.add_argument("--checkpoints", default=None,
+                   help="the checkpoints to evaluate (and --train into); default: "
+                        "data_small/checkpoints")
     b = sub.add_parser("book", help="execute the notebooks and write them as a static site")
     b.add_argument("--out", required=True, help="folder for index.html and one page a notebook")
     b.add_argument("--notebooks", default=None, help="comma-separated numbers, e.g. 01,03")
@@ -149,7 +166,7 @@ def main(argv=None) -> int:
         print("self-check passed")
         return 0
     try:
-        return reproduce(args.out, args.train)
+        return reproduce(args.out, args.train, args.config, args.checkpoints)
     except (ValueError, OSError) as e:  # a user's error: one line, no traceback
         print(f"mva_tutorial reproduce: error: {e}", file=sys.stderr)
         return 2

@@ -22,6 +22,7 @@ from torch import nn
 from .models import ModelConfig, MultiViewAggregator, occupancy_loss
 from .models.dnp import DepthPoseModel, DnPConfig, depth_loss, pose_loss
 from .models.r2n2 import R2N2Config, R2N2Model
+from .run_config import MODEL_SIZES
 from .symmetry import TYPES, coord_loss, spurious_loss
 
 
@@ -61,11 +62,10 @@ class TrainingLoss(nn.Module):
         m = self.model
         c = m.config
         out = m(batch["rgb"], batch["mask"])
-        views = m.render(out["volume"], batch["K"], batch["novel_cam2world"])  # (B, V, 3, H, W)
         return {
             **_symmetry_terms(c, out["coords"].flatten(0, 1), out["probs"].flatten(0, 1), batch),
             "vol": occupancy_loss(out["occupancy_logits"], batch["occupancy"]),
-            "view": (views - batch["novel_rgb"]).abs().mean(),
+            "view": _view_loss(m, out, batch),
         }
 
 
@@ -176,14 +176,18 @@ def method_spec(method: str) -> MethodSpec:
 
 
 def model_config(method: str, size: str = "default", **overrides) -> object:
-    """The config of ``method`` at ``size`` (``"default"`` or ``"tiny"``)."""
+    """The config of ``method`` at ``size`` (one of :data:`~mva_tutorial.run_config.MODEL_SIZES`:
+    ``"default"`` or ``"tiny"``, a preset's ``model``), the method's fixed fields and
+    ``overrides`` applied.
+
+    >>> model_config("ours_nosym", "tiny").types
+    ('identity',)
+    """
     spec = method_spec(method)
+    if size not in MODEL_SIZES:
+        raise ValueError(f"size must be one of {list(MODEL_SIZES)}, got {size!r}")
     kw = dict(spec.fixed, **overrides)
-    if size == "tiny":
-        return spec.config_class.tiny(**kw)
-    if size != "default":
-        raise ValueError(f"size must be 'default' or 'tiny', got {size!r}")
-    return spec.config_class(**kw)
+    return spec.config_class.tiny(**kw) if size == "tiny" else spec.config_class(**kw)
 
 
 def build_model(method: str, size: str = "default", **overrides) -> nn.Module:

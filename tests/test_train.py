@@ -211,16 +211,16 @@ def test_r2n2_has_no_warmup(tmp_path):
 def test_resume_draws_fresh_batches(tiny_run, tmp_path, monkeypatch):
     """A resumed run must not replay the first steps' batch order: the shuffling generator is
     reseeded with the step it resumes at (a fresh run keeps ``seed``)."""
-    import mva_tutorial.train as train_module
+    import mva_tutorial.run_state as run_state
 
     seeds = []
-    original = train_module._batches
+    original = run_state.endless_batches
 
     def recording(dataset, cfg, world, rank, gen):
         seeds.append(gen.initial_seed())
         return original(dataset, cfg, world, rank, gen)
 
-    monkeypatch.setattr(train_module, "_batches", recording)
+    monkeypatch.setattr(run_state, "endless_batches", recording)
     out, _ = tiny_run
     for name in ("ours_last.pt", "ours_log.jsonl"):
         (tmp_path / name).write_bytes((out / name).read_bytes())
@@ -356,3 +356,60 @@ def test_train_views_accepts_the_papers_four_and_a_range(tmp_path, capsys):
     train(_cfg(steps=2, val_every=2, train_views=(4, 4)), tmp_path)
     start = _log(tmp_path)[0]
     assert start["config"]["train_views"] == [4, 4] and start["config"]["n_novel"] == 5
+
+
+def test_setup_run_builds_the_state_and_logs_the_start(tmp_path):
+    """setup_run: step 0, both stages' optimisers, the start record, nothing trained yet."""
+    from mva_tutorial.train import setup_run
+
+    state = setup_run(_cfg(pretrain_steps=2, steps=3), tmp_path)
+    assert (state.step, state.n_warm, state.total, state.views) == (0, 2, 5, (1, 5))
+    assert state.warm is not None and set(state.states) == {
+        "optimizer", "scheduler", "warm_optimizer", "warm_scheduler"}
+    assert state.cfg.weights is not None and state.model.training
+    assert not state.files["checkpoint"].exists() and not state.files["last"].exists()
+    (start,) = _log_lines(state.log_path)
+    assert start["event"] == "start" and start["step"] == 0 and start["warmup_steps"] == 2
+    assert start["config"]["config"] == "tiny"
+
+
+def test_setup_run_takes_the_alias_and_refuses_an_unknown_preset(tmp_path):
+    from mva_tutorial.train import setup_run
+
+    with pytest.raises(ValueError, match="unknown config 'huge'"):
+        setup_run(_cfg(config="huge"), tmp_path / "a")
+    assert not (tmp_path / "a").exists()  # refused before --out is made
+    assert TrainConfig.from_preset("small").config == "reduced"
+
+
+def test_run_steps_runs_n_steps_then_the_rest(tmp_path):
+    """run_steps(max_steps=n) advances n steps (the warm-up first); a second call finishes."""
+    from mva_tutorial.train import run_steps, setup_run
+
+    state = setup_run(_cfg(pretrain_steps=2, steps=3), tmp_path)
+    assert run_steps(state, max_steps=3) is state and state.step == 3
+    assert state.files["last"].exists()  # the warm-up's end validated and saved
+    run_steps(state)
+    assert state.step == state.total == 5
+    log = _log_lines(state.log_path)
+    assert [r["event"] for r in log if "event" in r] == ["start", "warmup_done"]
+    assert [r["stage"] for r in log if "stage" in r] == ["joint"]  # the record at the last step
+    assert log[-1]["step"] == 5 and "val_iou" in log[-1]
+    assert not state.files["checkpoint"].exists()
+
+
+def test_finish_run_writes_the_checkpoint_and_the_finished_log(tmp_path):
+    from mva_tutorial.train import finish_run, run_steps, setup_run
+
+    state = run_steps(setup_run(_cfg(steps=2, val_every=2), tmp_path))
+    ckpt = finish_run(state)
+    assert ckpt == tmp_path / "ours.pt" and not state.log_path.exists()
+    model, saved = load_checkpoint(ckpt)
+    assert saved["step"] == 2 and saved["train_config"]["steps"] == 2
+    assert float(model.threshold) == saved["threshold"]
+    events = [r.get("event") for r in _log_lines(tmp_path / "ours_log.jsonl")]
+    assert events[0] == "start" and events[-2:] == ["threshold", "done"]
+
+
+def _log_lines(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]

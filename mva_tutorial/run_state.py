@@ -1,0 +1,259 @@
+"""What a training run holds while it runs: :class:`RunState`, built by :func:`setup_run`.
+
+:func:`setup_run` does everything a run does before its first step: it checks the config,
+joins the process group under ``torchrun``, builds the data, the model, the optimisers and
+schedulers of both stages and the batch streams, continues from ``<out>/<method>_last.pt``
+with ``resume`` and logs the ``start`` (or ``resume``) event. :mod:`mva_tutorial.train` runs
+the steps (:func:`~mva_tutorial.train.run_steps`) and finishes the run
+(:func:`~mva_tutorial.train.finish_run`) on the state.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import os
+import shutil
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+
+from . import data
+from .fast import ThreadTuner
+from .methods import (
+    build_model,
+    loss_weights,
+    method_spec,
+    model_config,
+    training_loss,
+    warmup_loss,
+)
+from .pretrained import check_out_folder, load_resume, run_files, save_resume
+from .run_config import TrainConfig, check_train_views, cosine_schedule, preset
+from .version import __version__
+
+__all__ = ["RunState", "Stages", "dist_info", "endless_batches", "first_views", "setup_run",
+           "to_device"]
+
+
+def dist_info() -> tuple[int, int, int]:
+    """(rank, world size, local rank) from torchrun's environment; (0, 1, 0) without it."""
+    return (int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1)),
+            int(os.environ.get("LOCAL_RANK", 0)))
+
+
+def to_device(batch: dict, device) -> dict:
+    """``batch`` with every tensor moved to ``device`` (the rest as it is)."""
+    return {k: v.to(device, non_blocking=True) if isinstance(v, torch.Tensor) else v
+            for k, v in batch.items()}
+
+
+def first_views(batch: dict, k: int) -> dict:
+    """Keep the first ``k`` input views ``(B, k, ...)`` of a batch's ``rgb``, ``mask``,
+    ``cam2world``, ``nocs``, ``depth`` and ``view_ids`` (the loader shuffles their order)."""
+    keys = ("rgb", "mask", "cam2world", "nocs", "depth", "view_ids")
+    return {n: v[:, :k] if n in keys else v for n, v in batch.items()}
+
+
+def endless_batches(dataset, cfg: TrainConfig, world: int, rank: int,
+                    gen: torch.Generator) -> Iterator[dict]:
+    """Endless shuffled batches of ``dataset``, epoch after epoch (a DistributedSampler's
+    epoch is set, so every rank draws a different shard each epoch)."""
+    sampler = (torch.utils.data.DistributedSampler(dataset, world, rank, seed=cfg.seed)
+               if world > 1 else None)
+    loader = torch.utils.data.DataLoader(dataset, cfg.batch_size, shuffle=sampler is None,
+                                         sampler=sampler, drop_last=True, generator=gen)
+    epoch = 0
+    while True:
+        if sampler is not None:
+            sampler.set_epoch(epoch)
+        epoch += 1
+        yield from loader
+
+
+class Stages(torch.nn.Module):
+    """The joint loss module and the warm-up module (sharing parameters) behind one forward."""
+
+    def __init__(self, joint: torch.nn.Module, warm: torch.nn.Module | None):
+        super().__init__()
+        self.joint, self.warm = joint, warm
+
+    def forward(self, batch: dict, warmup: bool = False) -> dict:
+        return self.warm(batch) if warmup else self.joint(batch)
+
+
+@dataclasses.dataclass
+class RunState:
+    """One training run between :func:`setup_run` and :func:`~mva_tutorial.train.finish_run`.
+
+    ``step`` counts both stages: steps ``0 .. n_warm - 1`` are the warm-up, the rest up to
+    ``total`` the joint stage. ``stages`` is the loss module (DistributedDataParallel-wrapped
+    on several processes); ``states`` the optimisers and schedulers the resume file holds.
+    """
+
+    cfg: TrainConfig
+    device: str  # as asked for: "cpu" or "cuda"
+    dev: torch.device
+    rank: int
+    world: int
+    files: dict[str, Path]  # mva_tutorial.pretrained.run_files
+    train_set: data.MVADataset
+    val_set: data.MVADataset
+    warm_val: data.MVADataset  # val_set without novel views
+    model: torch.nn.Module
+    warm: torch.nn.Module | None  # the warm-up loss module; None: no warm-up stage
+    stages: torch.nn.Module
+    opt: torch.optim.Optimizer
+    sched: torch.optim.lr_scheduler.LRScheduler
+    warm_opt: torch.optim.Optimizer | None
+    warm_sched: torch.optim.lr_scheduler.LRScheduler | None
+    states: dict
+    n_warm: int
+    total: int
+    step: int
+    views: tuple[int, int]  # (lo, hi) input views per joint step
+    warm_batches: Iterator[dict]
+    joint_batches: Iterator[dict]
+    view_rng: torch.Generator
+    tuners: dict  # warm-up stage (True) / joint stage (False) -> ThreadTuner or None
+    t0: float
+    stage_t0: float
+    stage_step0: int
+
+    @property
+    def log_path(self) -> Path:
+        """The log of the run in progress, ``<method>_log.running.jsonl``."""
+        return self.files["running_log"]
+
+    def log(self, record: dict) -> None:
+        """Append ``record`` to the running log as one JSON line (rank 0 only)."""
+        if self.rank == 0:
+            with open(self.log_path, "a") as f:
+                f.write(json.dumps(record) + "\n")
+
+    def save_last(self) -> None:
+        """Write the resume file ``<method>_last.pt`` at the current step."""
+        save_resume(self.files["last"], self.model, self.states, self.step)
+
+
+def _model_options(cfg: TrainConfig, spec) -> dict:
+    """The model config fields ``cfg`` sets (``detach_coords``, ``types``); ``ValueError`` for
+    one the method does not have."""
+    model_kw = {}
+    if "detach_coords" in spec.config_fields():
+        model_kw["detach_coords"] = cfg.detach_coords
+    elif not cfg.detach_coords:
+        raise ValueError(f"--no-detach has no meaning for {cfg.method!r} (it has no "
+                         "coordinates to detach)")
+    if cfg.types is not None:
+        if "types" not in spec.config_fields():
+            raise ValueError(f"--types has no meaning for {cfg.method!r} (it predicts no "
+                             "symmetry types)")
+        model_kw["types"] = tuple(cfg.types)  # ModelConfig checks them (KNOWN_TYPES)
+    return model_kw
+
+
+def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
+              resume: bool = False, overwrite: bool = False) -> RunState:
+    """Everything before the first step of ``cfg``'s run into ``out``; returns its
+    :class:`RunState` (``step`` 0, or the resume file's step with ``resume``).
+
+    Refuses (``ValueError``) an unknown method or preset, negative steps, options the method
+    does not have and an unavailable CUDA, and (``FileExistsError``) an ``out`` that holds a
+    run of the method unless ``resume`` or ``overwrite`` is given
+    (:func:`~mva_tutorial.pretrained.check_out_folder`). Logs the ``start`` (``resume``)
+    event into ``<method>_log.running.jsonl``.
+    """
+    spec = method_spec(cfg.method)  # ValueError for an unknown method
+    if cfg.steps < 0 or cfg.pretrain_steps < 0:
+        raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
+                         f"{cfg.pretrain_steps}")
+    cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
+    model_kw = _model_options(cfg, spec)
+    run = preset(cfg.config)  # ValueError naming the presets
+    cfg = dataclasses.replace(cfg, config=run.name)  # an alias (small) logs as its preset
+    lo, hi = check_train_views(cfg.train_views)
+    model_config(cfg.method, run.model, **model_kw)  # --types, early
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda was asked for but torch.cuda.is_available() is False")
+    check_out_folder(out, cfg.method, resume, overwrite)
+    rank, world, local_rank = dist_info()
+    if world > 1:
+        dist.init_process_group("nccl" if device == "cuda" else "gloo")
+    dev = torch.device(f"cuda:{local_rank}" if device == "cuda" else "cpu")
+    if device == "cpu" and world == 1 and not os.environ.get("OMP_NUM_THREADS"):
+        torch.set_num_threads(min(2, os.cpu_count() or 1))  # OMP_NUM_THREADS, when set, wins
+    torch.manual_seed(cfg.seed + rank)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    if rank == 0:  # build the data once, before the other ranks read it
+        data.ensure_dataset(run.dataset, splits=("train", "val"))
+    if world > 1:
+        dist.barrier()
+    train_set = data.MVADataset("train", hi, cfg.n_novel, config=run.dataset,
+                                views="random")  # all candidate views, in random order
+    val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=run.dataset)
+    gen = torch.Generator().manual_seed(cfg.seed)  # the shuffling of both stages' batches
+
+    torch.manual_seed(cfg.seed)  # identical initial weights on every rank
+    model = build_model(cfg.method, run.model, **model_kw).to(dev)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_schedule(cfg.steps))
+    warm = warmup_loss(cfg.method, model) if cfg.pretrain_steps > 0 else None
+    n_warm = cfg.pretrain_steps if warm is not None else 0  # 3D-R2N2 has no warm-up stage
+    warm_opt = warm_sched = None
+    if warm is not None:  # its own optimiser and cosine schedule, over f_theta (DnP: its nets)
+        warm_opt = torch.optim.Adam(warm.parameters(), lr=cfg.lr)
+        warm_sched = torch.optim.lr_scheduler.LambdaLR(warm_opt, cosine_schedule(n_warm))
+    step = 0
+    files = run_files(out, cfg.method)
+    last, log_path = files["last"], files["running_log"]
+    if resume and not last.exists() and rank == 0:
+        print(f"--resume: no {last} yet, starting from step 0", file=sys.stderr)
+    states = {"optimizer": opt, "scheduler": sched}
+    if warm is not None:
+        states.update(warm_optimizer=warm_opt, warm_scheduler=warm_sched)
+    if resume and last.exists():
+        step = load_resume(last, model, states, dev, f"{cfg.method} run of --config {cfg.config}")
+        # fresh draws after a resume: the batch order, the random views of the dataset (the
+        # global generator) and the number of views per step would otherwise repeat the
+        # first steps' draws
+        gen.manual_seed(cfg.seed + step)
+        torch.manual_seed(cfg.seed + step)
+        if rank == 0 and not log_path.exists() and files["log"].exists():
+            shutil.copyfile(files["log"], log_path)  # continue the finished run's log
+    elif rank == 0 and log_path.exists():
+        log_path.unlink()  # --overwrite: the unfinished log of the run it replaces
+    # one module for both stages, so that one DistributedDataParallel reducer serves both
+    # (the warm-up leaves the 3D parameters unused, hence find_unused_parameters)
+    stages = Stages(training_loss(cfg.method, model), warm)
+    if world > 1:
+        stages = torch.nn.parallel.DistributedDataParallel(
+            stages, find_unused_parameters=warm is not None)
+    warm_set, warm_val = copy.copy(train_set), copy.copy(val_set)  # no novel views needed
+    warm_set.n_novel = warm_val.n_novel = 0
+    t0 = time.time()
+    state = RunState(
+        cfg=cfg, device=device, dev=dev, rank=rank, world=world, files=files,
+        train_set=train_set, val_set=val_set, warm_val=warm_val, model=model, warm=warm,
+        stages=stages, opt=opt, sched=sched, warm_opt=warm_opt, warm_sched=warm_sched,
+        states=states, n_warm=n_warm, total=n_warm + cfg.steps, step=step, views=(lo, hi),
+        warm_batches=endless_batches(warm_set, cfg, world, rank, gen),
+        joint_batches=endless_batches(train_set, cfg, world, rank, gen),
+        view_rng=torch.Generator().manual_seed(cfg.seed + 1 + step),  # the same on every rank
+        # the fast path's thread count that measures fastest, one tuner per stage on the CPU
+        tuners={w: ThreadTuner() if dev.type == "cpu" else None for w in (True, False)},
+        t0=t0, stage_t0=t0, stage_step0=step)
+    # a resumed run says so: its log may repeat the steps after the checkpoint
+    state.log({"event": "start" if step == 0 else "resume", "step": step,
+               "config": dataclasses.asdict(cfg), "version": __version__,
+               "world_size": world, "device": device, "threads": torch.get_num_threads(),
+               "warmup_steps": n_warm})
+    model.train()
+    return state
