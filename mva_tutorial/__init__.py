@@ -10,7 +10,13 @@ Modules (see DESIGN.md for the conventions):
 - :mod:`mva_tutorial.data`     dataset build, manifest, torch Dataset, ShapeNet reader
 - :mod:`mva_tutorial.splat`    trilinear splatting, lifting with closures, view averaging
 - :mod:`mva_tutorial.models`   UNet2D, UNet3D, heads, renderer, MultiViewAggregator
-- :mod:`mva_tutorial.train`, :mod:`mva_tutorial.evaluate`  the command-line entry points
+- :mod:`mva_tutorial.methods`  the trainable methods (ours, its ablations, the baselines)
+- :mod:`mva_tutorial.run_config` the presets (reduced, tiny) and :class:`TrainConfig`
+- :mod:`mva_tutorial.train`    the training run: setup (:mod:`mva_tutorial.run_state`), steps,
+  finish
+- :mod:`mva_tutorial.evaluation` the metrics over a split, its worker processes, the results
+- :mod:`mva_tutorial.evaluate` the evaluation job and its command line
+- :mod:`mva_tutorial.pretrained` checkpoints (digest, save, load, upgrade) and a run's files
 
 ``mva_tutorial.load_pretrained(name)`` loads a shipped checkpoint.
 """
