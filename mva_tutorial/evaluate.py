@@ -89,7 +89,7 @@ def load_models(methods: Sequence[str] = DEFAULT_METHODS, checkpoints=None, devi
 
 def _train_all(methods: Sequence[str], folder: Path, run_config: str, device: str) -> None:
     """Retrain every method of ``methods`` at the preset ``run_config`` into ``folder``."""
-    from . import train as T  # the job above the training run, imported when it retrains
+    from . import train as T  # imported only when the job retrains
 
     run = preset(run_config)
     for m in methods:

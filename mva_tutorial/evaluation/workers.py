@@ -28,7 +28,13 @@ __all__ = ["evaluate_methods_parallel", "split_batches"]
 
 def split_batches(indices: Sequence[int], batch_size: int, parts: int) -> list[list[int]]:
     """``indices`` cut into at most ``parts`` contiguous runs of whole batches (the last batch
-    may be short), as even as possible; empty runs are dropped."""
+    may be short), as even as possible; empty runs are dropped.
+
+    >>> split_batches(range(10), 4, 2)
+    [[0, 1, 2, 3, 4, 5, 6, 7], [8, 9]]
+    >>> split_batches([], 4, 2)
+    []
+    """
     idx = list(indices)
     n_batches = -(-len(idx) // batch_size)
     parts = max(1, min(parts, n_batches))
