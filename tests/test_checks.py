@@ -83,6 +83,19 @@ def test_every_exercise_has_a_reference_and_a_named_checker():
         assert nb.isdigit() and len(nb) == 2
 
 
+def test_every_forbidden_name_resolves():
+    """The guard names what it forbids by string: a rename elsewhere must fail here, not leave
+    an exercise silently unguarded."""
+    import importlib
+    for exercise, names in checks.FORBIDDEN.items():
+        for spec in names:
+            module, _, attr = spec.partition(":")
+            obj = importlib.import_module(module)
+            for part in attr.split("."):
+                assert hasattr(obj, part), f"{exercise}: {spec} does not resolve"
+                obj = getattr(obj, part)
+
+
 @pytest.mark.parametrize("name", sorted(REFERENCE))
 def test_package_implementation_passes(name, capsys):
     assert check_of(name)(REFERENCE[name]) is None

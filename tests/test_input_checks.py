@@ -88,8 +88,11 @@ def test_losses_refuse_integer_negative_and_empty_probabilities(loss):
 
 
 def test_closure_size_refuses_a_non_positive_n():
-    for n in (0, -3, True, 2.5):
-        with pytest.raises(ValueError, match="positive int"):
+    for n in (0, -3):
+        with pytest.raises(ValueError, match="must be >= 1"):
+            closure_size("rot_cont_z", n)
+    for n in (True, 2.5):
+        with pytest.raises(TypeError, match="must be an int"):
             closure_size("rot_cont_z", n)
     assert closure_size("rot_cont_z", 3) == 3
 
