@@ -2,6 +2,7 @@ import json
 
 import pytest
 import torch
+from _inputs import random_views
 
 from mva_tutorial.camera import intrinsics, sample_cameras
 from mva_tutorial.models import ModelConfig, MultiViewAggregator, occupancy_loss
@@ -14,14 +15,6 @@ def cameras(b: int, v: int, size: int, seed: int = 0):
     return torch.from_numpy(intrinsics(size)).expand(b, v, 3, 3).clone(), c2w
 
 
-def _views(b=2, k=3, size=32, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    rgb = torch.rand(b, k, 3, size, size, generator=g)
-    mask = torch.zeros(b, k, 1, size, size, dtype=torch.bool)
-    mask[..., size // 4: 3 * size // 4, size // 5: 4 * size // 5] = True
-    return rgb, mask
-
-
 @pytest.fixture(scope="module")
 def model():
     torch.manual_seed(0)
@@ -30,7 +23,7 @@ def model():
 
 def test_forward_shapes(model):
     c = model.config
-    rgb, mask = _views()
+    rgb, mask = random_views()
     out = model(rgb, mask)
     r, g = c.resolution, len(c.types)
     assert out["coords"].shape == (2, 3, g, 3, 32, 32)
@@ -50,7 +43,7 @@ def test_forward_shapes(model):
 
 
 def test_predictions(model):
-    rgb, mask = _views()
+    rgb, mask = random_views()
     occ = model.predict_occupancy(rgb, mask)
     r = model.config.resolution
     assert occ.shape == (2, r, r, r) and not occ.requires_grad
@@ -63,7 +56,7 @@ def test_predictions(model):
 
 
 def test_view_order_does_not_matter(model):
-    rgb, mask = _views(k=4, seed=1)
+    rgb, mask = random_views(k=4, seed=1)
     mask[:, 2, :, :5] = False  # views differ in their masks too
     out = model(rgb, mask)
     perm = torch.tensor([2, 0, 3, 1])
@@ -74,20 +67,20 @@ def test_view_order_does_not_matter(model):
 
 
 @pytest.mark.parametrize("k", [1, 5])
-def test_one_to_five_views(model, k):
-    rgb, mask = _views(b=1, k=k)
+def test_one_to_fiverandom_views(model, k):
+    rgb, mask = random_views(b=1, k=k)
     out = model(rgb, mask)
     assert out["volume"].shape[0] == 1 and torch.isfinite(out["volume"]).all()
 
 
 def test_zero_views_raise(model):
-    rgb, mask = _views(k=1)
+    rgb, mask = random_views(k=1)
     with pytest.raises(ValueError, match="zero views"):
         model(rgb[:, :0], mask[:, :0])
 
 
 def test_empty_masks_give_finite_output(model):
-    rgb, mask = _views()
+    rgb, mask = random_views()
     out = model(rgb, torch.zeros_like(mask))
     assert torch.equal(out["W_bar"], torch.zeros_like(out["W_bar"]))
     for key, v in out.items():
@@ -97,14 +90,14 @@ def test_empty_masks_give_finite_output(model):
 
 
 def test_an_object_with_no_valid_view_is_finite(model):
-    rgb, mask = _views()
+    rgb, mask = random_views()
     out = model(rgb, mask, view_mask=torch.tensor([[False] * 3, [True] * 3]))
     assert torch.equal(out["V_bar"][0], torch.zeros_like(out["V_bar"][0]))
     assert all(torch.isfinite(v).all() for v in out.values())
 
 
-def test_view_mask_ignores_padding_views(model):
-    rgb, mask = _views(b=2, k=3, seed=2)
+def test_view_mask_ignores_paddingrandom_views(model):
+    rgb, mask = random_views(b=2, k=3, seed=2)
     vm = torch.tensor([[True, True, False], [True, True, True]])
     out = model(rgb, mask, view_mask=vm)
     ref = model(rgb[:1, :2], mask[:1, :2])
@@ -114,7 +107,7 @@ def test_view_mask_ignores_padding_views(model):
 
 
 def test_float_and_bool_masks_agree(model):
-    rgb, mask = _views()
+    rgb, mask = random_views()
     a = model(rgb, mask)["occupancy_logits"]
     b = model(rgb, mask.float())["occupancy_logits"]
     assert torch.allclose(a, b, atol=1e-6)
@@ -130,7 +123,7 @@ def _task_loss(model, out):
 def test_gradients_reach_every_parameter_without_detach():
     torch.manual_seed(1)
     model = MultiViewAggregator(ModelConfig.tiny(detach_coords=False))
-    out = model(*_views(b=1, k=2))
+    out = model(*random_views(b=1, k=2))
     _task_loss(model, out).backward()  # task losses only: coords get gradients via the splat
     for name, p in model.named_parameters():
         assert p.grad is not None and torch.isfinite(p.grad).all(), name
@@ -139,7 +132,7 @@ def test_gradients_reach_every_parameter_without_detach():
 def test_detached_coordinates_get_gradients_only_from_their_losses():
     torch.manual_seed(2)
     model = MultiViewAggregator(ModelConfig.tiny())  # detach_coords=True, the default
-    out = model(*_views(b=1, k=2))
+    out = model(*random_views(b=1, k=2))
     _task_loss(model, out).backward(retain_graph=True)
     detached = {"encoder.coord_head.weight", "encoder.coord_head.bias",
                 "encoder.prob_head.weight", "encoder.prob_head.bias"}
@@ -171,7 +164,7 @@ def test_config_round_trip_and_checkpoint():
     clone.load_state_dict(state)
     assert float(clone.threshold) == pytest.approx(0.3)
     assert clone.config.threshold == pytest.approx(0.3)  # follows the loaded buffer
-    rgb, mask = _views(b=1, k=2)
+    rgb, mask = random_views(b=1, k=2)
     assert torch.equal(model(rgb, mask)["occupancy_logits"], clone(rgb, mask)["occupancy_logits"])
     assert model(rgb, mask)["coords"].shape[2] == 1
 
@@ -185,7 +178,7 @@ def test_bad_configs_and_inputs_raise(model):
         ModelConfig.from_dict({"resolutoin": 8})
     with pytest.raises(ValueError, match="threshold"):
         model.set_threshold(1.5)
-    rgb, mask = _views()
+    rgb, mask = random_views()
     with pytest.raises(ValueError, match="mask"):
         model(rgb, mask[:, :2])
     with pytest.raises(ValueError, match="view_mask"):
@@ -198,7 +191,7 @@ def test_bad_masks_dtypes_and_empty_batches_are_named(model):
     """Masks must be bool or in [0, 1] (an 8-bit 0/255 mask would weigh pixels 255 times);
     rgb must lie in [0, 1] and match the weights' dtype; B = 0 and V = 0 are errors, not
     reshape tracebacks."""
-    rgb, mask = _views()
+    rgb, mask = random_views()
     with pytest.raises(ValueError, match=r"mask values must lie in \[0, 1\].*mask > 0"):
         model(rgb, mask.to(torch.uint8) * 255)
     with pytest.raises(ValueError, match=r"mask values must lie in \[0, 1\]"):

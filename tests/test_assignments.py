@@ -9,11 +9,8 @@ from pathlib import Path
 
 import nbformat
 import pytest
-import torch
 
 from mva_tutorial import assignments, checks
-
-torch.set_num_threads(1)
 
 ROOT = Path(__file__).resolve().parents[1]
 MASTERS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))

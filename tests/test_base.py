@@ -10,6 +10,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from _inputs import random_views
 
 from mva_tutorial import camera as C
 from mva_tutorial import pretrained
@@ -25,17 +26,7 @@ from mva_tutorial.models import ModelConfig
 from mva_tutorial.models.dnp import DnPConfig, depth_loss, pose_loss
 from mva_tutorial.models.r2n2 import R2N2Config, R2N2Model
 
-torch.set_num_threads(1)
-
 BASELINES = ("dnp", "r2n2")
-
-
-def _views(b=2, k=3, size=32, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    rgb = torch.rand(b, k, 3, size, size, generator=g)
-    mask = torch.zeros(b, k, 1, size, size, dtype=torch.bool)
-    mask[..., size // 4: 3 * size // 4, size // 5: 4 * size // 5] = True
-    return rgb, mask
 
 
 def _cameras(b, v, size, seed=0):
@@ -45,7 +36,7 @@ def _cameras(b, v, size, seed=0):
 
 def _batch(b=2, k=3, v=2, size=32, r=16, seed=0):
     g = torch.Generator().manual_seed(seed)
-    rgb, mask = _views(b, k, size, seed)
+    rgb, mask = random_views(b, k, size, seed)
     K, c2w = _cameras(b, k, size, seed)
     _, novel = _cameras(b, v, size, seed + 1)
     return {"rgb": rgb, "mask": mask, "K": K, "cam2world": c2w,
@@ -71,7 +62,7 @@ def models():
 def test_forward_shapes_and_interface(models, method):
     model = models[method]
     c = model.config
-    rgb, mask = _views()
+    rgb, mask = random_views()
     out = model(rgb, mask)
     r = c.resolution
     assert out["volume"].shape == (2, c.volume_channels, r, r, r)
@@ -146,14 +137,14 @@ def test_every_config_refuses_bools_and_zero_widths(config_class):
 
 
 @pytest.mark.parametrize("k", [1, 2, 5])
-def test_any_number_of_views(models, method, k):
-    rgb, mask = _views(b=1, k=k)
+def test_any_number_ofrandom_views(models, method, k):
+    rgb, mask = random_views(b=1, k=k)
     out = models[method](rgb, mask)
     assert out["volume"].shape[0] == 1 and torch.isfinite(out["volume"]).all()
 
 
 def test_zero_views_and_bad_input(models, method):
-    rgb, mask = _views(k=1)
+    rgb, mask = random_views(k=1)
     with pytest.raises(ValueError, match="zero views"):
         models[method](rgb[:, :0], mask[:, :0])
     with pytest.raises(ValueError, match="mask"):
@@ -313,7 +304,7 @@ def test_training_writes_loadable_checkpoints(trained, method):
     log = [json.loads(line) for line in (out / f"{method}_log.jsonl").read_text().splitlines()]
     steps = [r for r in log if "loss" in r]
     assert steps and all(set(r) >= set(METHODS[method].weights) for r in steps)
-    rgb, mask = _views(k=2)
+    rgb, mask = random_views(k=2)
     assert model.predict_voxels(rgb, mask).shape == (2, 16, 16, 16)
 
 

@@ -10,8 +10,6 @@ import torch
 
 from mva_tutorial import camera as C
 
-torch.set_num_threads(2)
-
 
 def _is_rotation(R: np.ndarray) -> bool:
     return np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(R), 1.0)

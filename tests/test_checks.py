@@ -15,8 +15,6 @@ from mva_tutorial.models.renderer import composite, ray_points
 from mva_tutorial.splat import aggregate, cell_weights, lift
 from mva_tutorial.symmetry import TYPES, closure, coord_loss, min_closure_distance, spurious_loss
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(autouse=True)
 def no_guard(monkeypatch):

@@ -20,8 +20,6 @@ from mva_tutorial.models.dnp import (
 )
 from mva_tutorial.splat import aggregate, lift
 
-torch.set_num_threads(1)
-
 
 def test_pose_vector_round_trip_and_gradcheck():
     T = torch.tensor(C.sample_cameras(50, seed=1))

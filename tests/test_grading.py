@@ -18,7 +18,6 @@ from mva_tutorial.models import renderer
 from mva_tutorial.models.dnp import DepthPoseModel, DnPConfig
 from mva_tutorial.models.heads import OccupancyHead
 
-torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
 MASTERS = ROOT / "notebooks"
 

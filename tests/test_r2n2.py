@@ -9,8 +9,6 @@ from test_base import _views
 
 from mva_tutorial.models.r2n2 import ConvGRU3d, R2N2Config, R2N2Model, gru_reference
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def models():

@@ -12,8 +12,6 @@ from mva_tutorial.data import MVADataset
 from mva_tutorial.methods import build_model
 from mva_tutorial.symmetry import TYPES
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def item():

@@ -19,8 +19,6 @@ from mva_tutorial.splat import (
 )
 from mva_tutorial.symmetry import KNOWN_TYPES, TYPES, closure
 
-torch.set_num_threads(2)
-
 
 @pytest.fixture(params=["wide", "direct"])
 def scatter_path(request, monkeypatch):

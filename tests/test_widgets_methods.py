@@ -13,8 +13,6 @@ from mva_tutorial.data import MVADataset
 from mva_tutorial.evaluate import iou
 from mva_tutorial.methods import build_model
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def item():
