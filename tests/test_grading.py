@@ -116,6 +116,7 @@ def my_cell_weights(points, R):
 '''
 
 
+@pytest.mark.slow  # grades four whole notebooks
 def test_grade_gives_masters_full_marks_unfilled_copies_0_and_a_wrong_one_part(tmp_path):
     """Notebooks 03 and 04 (three exercises, one written question) for speed; the full course
     is graded by the slow test below."""
