@@ -42,22 +42,16 @@ from .evaluation import (  # re-exported: evaluate.evaluate_methods, ... stay va
     write_results,
 )
 from .methods import method_spec
-from .metrics import (  # re-exported: evaluate.iou, evaluate.THRESHOLDS, ... stay valid
-    THRESHOLDS,
-    batches,
-    choose_threshold,
-    iou,
-    occupancy_probs,
-    per_category,
-    subset_indices,
-)
+
+# the metrics notebooks 05 and 06 import from here (they live in metrics):
+from .metrics import THRESHOLDS, iou, occupancy_probs, per_category
 from .paths import checkpoint_dir
 from .pretrained import check_device, load_checkpoint, train_command
 from .run_config import TrainConfig, dataset_config, preset, preset_names
 
-__all__ = ["THRESHOLDS", "DEFAULT_METHODS", "DEFAULT_VIEWS", "batches", "choose_threshold",
+__all__ = ["THRESHOLDS", "DEFAULT_METHODS", "DEFAULT_VIEWS",
            "evaluate_methods", "evaluate_model", "iou", "load_models", "main",
-           "occupancy_probs", "per_category", "reproduce_tables", "subset_indices",
+           "occupancy_probs", "per_category", "reproduce_tables",
            "train_command"]
 
 DEFAULT_METHODS = ("ours", "ours_nosym", "dnp", "r2n2")

@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from mva_tutorial import evaluate as E
+from mva_tutorial import metrics
 from mva_tutorial.data import MVADataset
 from mva_tutorial.methods import build_model
 from mva_tutorial.pretrained import save_checkpoint
@@ -61,14 +62,14 @@ def test_iou_matches_a_set_based_reference():
 
 
 def test_subset_indices_takes_the_first_objects_of_every_category(tiny_test):
-    idx = E.subset_indices(tiny_test, per_category=1)
+    idx = metrics.subset_indices(tiny_test, per_category=1)
     cats = [tiny_test.entries[i]["category"] for i in idx]
     assert sorted(cats) == sorted(set(e["category"] for e in tiny_test.entries))
     assert idx == sorted(idx)
-    assert E.subset_indices(tiny_test, limit=3) == [0, 1, 2]
-    assert len(E.subset_indices(tiny_test)) == len(tiny_test)
+    assert metrics.subset_indices(tiny_test, limit=3) == [0, 1, 2]
+    assert len(metrics.subset_indices(tiny_test)) == len(tiny_test)
     with pytest.raises(ValueError, match="per_category"):
-        E.subset_indices(tiny_test, per_category=0)
+        metrics.subset_indices(tiny_test, per_category=0)
 
 
 def test_load_models_skips_missing_checkpoints_with_one_line_each(ckpt_dir, capsys):
@@ -201,11 +202,11 @@ def test_choose_threshold_takes_the_first_best_threshold_of_the_grid():
               "occupancy": occ[i], "category": "chair"} for i in range(3)]
     model = _FixedProbs()
     model.probs = probs
-    thr, best = E.choose_threshold(model, items)
+    thr, best = metrics.choose_threshold(model, items)
     assert thr == 0.35 and best == pytest.approx(1.0)  # 0.35, 0.40, 0.45 tie: the first wins
     low = E.iou(probs >= 0.30, occ).mean()
     assert low < 0.5  # the band is larger than the object, so a low threshold loses
-    thr, best = E.choose_threshold(model, items, thresholds=(0.1, 0.3, 0.5))
+    thr, best = metrics.choose_threshold(model, items, thresholds=(0.1, 0.3, 0.5))
     assert thr == 0.3 and best == pytest.approx(float(low))
 
 

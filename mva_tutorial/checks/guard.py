@@ -44,7 +44,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
                        "torch.nn.functional:binary_cross_entropy_with_logits",
                        "torch.nn.functional:binary_cross_entropy",
                        "torch:binary_cross_entropy_with_logits"),
-    "threshold_iou": ("mva_tutorial.evaluate:choose_threshold",),
+    "threshold_iou": ("mva_tutorial.metrics:choose_threshold",),
     "ray_points": ("mva_tutorial.models.renderer:ray_points", "mva_tutorial.camera:camera_rays"),
     "composite": ("mva_tutorial.models.renderer:composite",
                   "mva_tutorial.models.renderer:_composite") + _SOFTMAX,

@@ -30,15 +30,8 @@ import numpy as np
 from .. import camera, voxels
 from .._validate import atomic_write
 from ..shapes import make_shape
-from .config import (
-    INPUT_VIEWS,
-    NOVEL_VIEWS,
-    DatasetConfig,
-    dataset_root,
-    get_config,
-    object_seed,
-    split_counts,
-)
+from . import config as data_config
+from .config import DatasetConfig, dataset_root, get_config, object_seed, split_counts
 from .manifest import (
     SPLITS,
     check_manifest_config,
@@ -180,7 +173,7 @@ def build(config: str | DatasetConfig = "small", out: str | os.PathLike | None =
     objects.sort(key=lambda o: (SPLITS.index(o["split"]), order[o["category"]], o["object_id"]))
     manifest = {"format": 1, "source": "procedural", "config": dataclasses.asdict(cfg),
                 "digest": cfg.digest(), "split_counts": counts, "objects": objects,
-                "input_views": INPUT_VIEWS, "novel_views": NOVEL_VIEWS}
+                "input_views": data_config.INPUT_VIEWS, "novel_views": data_config.NOVEL_VIEWS}
     write_manifest(out, manifest)
     return BuildReport(out, verified, [o["object_id"] for o in built], repaired,
                        time.time() - t0)
