@@ -1,0 +1,127 @@
+"""The house rules of the package's layout (docs/DESIGN.md section 4), read from its source:
+no import circle, no module importing a private name of another, no module over 400 lines."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1] / "mva_tutorial"
+MAX_LINES = 400
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {_module_name(p): p for p in sorted(ROOT.rglob("*.py"))}
+
+
+def _absolute(module: str | None, level: int, current: str, is_package: bool) -> str:
+    if level == 0:
+        return module or ""
+    base = current.split(".")
+    if not is_package:
+        base = base[:-1]
+    if level > 1:
+        base = base[: len(base) - (level - 1)]
+    return ".".join(base + ([module] if module else []))
+
+
+def _imports(name: str) -> tuple[set[str], list[str]]:
+    """(the package modules ``name`` imports, its private names imported from other modules)."""
+    path = MODULES[name]
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    deps: set[str] = set()
+    private: list[str] = []
+    aliases: dict[str, str] = {}  # local name -> package module it is bound to
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            target = _absolute(node.module, node.level, name, path.name == "__init__.py")
+            if not target.startswith("mva_tutorial"):
+                continue
+            for alias in node.names:
+                full = f"{target}.{alias.name}"
+                if full in MODULES:
+                    deps.add(full)
+                    aliases[alias.asname or alias.name] = full
+                else:
+                    deps.add(target)
+                    if alias.name.startswith("_") and not alias.name.startswith("__"):
+                        private.append(f"{target}.{alias.name}")
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name in MODULES:
+                    deps.add(alias.name)
+                    if alias.asname:
+                        aliases[alias.asname] = alias.name
+    for node in ast.walk(tree):  # module._name through an alias of a package module
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.value.id in aliases and node.attr.startswith("_")
+                and not node.attr.startswith("__")):
+            private.append(f"{aliases[node.value.id]}.{node.attr}")
+    deps.discard(name)
+    return {d for d in deps if d in MODULES}, private
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_walk_sees_the_package():
+    assert {"mva_tutorial.splat", "mva_tutorial.data.dataset", "mva_tutorial.checks.guard"} <= set(
+        MODULES)
+    deps, _ = _imports("mva_tutorial.splat")
+    assert "mva_tutorial.symmetry" in deps and "mva_tutorial._scatter" in deps
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_circle():
+    graph = {name: _imports(name)[0] for name in MODULES}
+    assert _cycles(graph) == []
+
+
+def test_no_module_imports_a_private_name_of_another():
+    offenders = {name: p for name in MODULES if (p := _imports(name)[1])}
+    assert offenders == {}
+
+
+def test_no_module_over_400_lines():
+    sizes = {name: len(p.read_text(encoding="utf-8").splitlines()) for name, p in MODULES.items()}
+    assert {n: s for n, s in sizes.items() if s > MAX_LINES} == {}
