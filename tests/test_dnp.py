@@ -7,7 +7,7 @@ import math
 
 import pytest
 import torch
-from test_base import _views
+from _inputs import random_views
 
 from mva_tutorial import camera as C
 from mva_tutorial.models.dnp import (
@@ -84,13 +84,13 @@ def test_dnp_true_depth_and_pose_give_nocs_lifting(tiny_batch):
 def test_dnp_known_intrinsics_are_the_datasets(tiny_batch):
     model = DepthPoseModel(DnPConfig.tiny())
     assert torch.allclose(model.K, tiny_batch["K"][0].float())
-    rgb, mask = _views(size=64)
+    rgb, mask = random_views(size=64)
     with pytest.raises(ValueError, match="64 x 64 but this model takes 32 x 32"):
         model(rgb, mask)
 
 
 def test_dnp_points_are_detached_by_default():
-    rgb, mask = _views(k=2)
+    rgb, mask = random_views(k=2)
     for detach in (True, False):
         torch.manual_seed(0)
         model = DepthPoseModel(DnPConfig.tiny(detach_coords=detach))

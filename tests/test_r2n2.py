@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from test_base import _views
+from _inputs import random_views
 
 from mva_tutorial.models.r2n2 import ConvGRU3d, R2N2Config, R2N2Model, gru_reference
 
@@ -18,7 +18,7 @@ def models():
 
 def test_r2n2_depends_on_view_order(models):
     model = models["r2n2"]
-    rgb, mask = _views(k=4, seed=1)
+    rgb, mask = random_views(k=4, seed=1)
     perm = torch.tensor([2, 0, 3, 1])
     out, out_p = model(rgb, mask), model(rgb[:, perm], mask[:, perm])
     assert torch.allclose(out["codes"][:, perm], out_p["codes"], atol=1e-6)  # per view: same
@@ -28,7 +28,7 @@ def test_r2n2_depends_on_view_order(models):
 
 def test_r2n2_view_mask_skips_views(models):
     model = models["r2n2"]
-    rgb, mask = _views(k=3, seed=2)
+    rgb, mask = random_views(k=3, seed=2)
     vm = torch.tensor([[True, True, False], [True, True, True]])
     out = model(rgb, mask, view_mask=vm)
     first_two = model(rgb[:1, :2], mask[:1, :2])
