@@ -22,12 +22,13 @@ from __future__ import annotations
 import base64
 import html
 import io
-import os
 import re
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+from ._validate import atomic_write_text
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOK_DIR = REPO / "notebooks"
@@ -282,19 +283,13 @@ def build(out: str | Path, notebooks: str | None = None, timeout: int = 1800,
         nb, seconds, error = execute_notebook(path, timeout=timeout, progress=progress)
         title = _title(nb) or path.stem
         page = Page(path.stem, title, summaries.get(path.stem, ""), seconds, error)
-        _write(out / page.href, notebook_html(nb, title))
+        atomic_write_text(out / page.href, notebook_html(nb, title))
         pages.append(page)
         state = "stopped with an error" if error else "ok"
         print(f"{path.name}: {state}, {seconds:.0f} s -> {out / page.href}", flush=True)
-    _write(out / "index.html", index_html(pages))
+    atomic_write_text(out / "index.html", index_html(pages))
     print(f"wrote {out / 'index.html'} ({len(pages)} notebooks)")
     return pages
-
-
-def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def main(out: str, notebooks: str | None = None, timeout: int = 1800) -> int:

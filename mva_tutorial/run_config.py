@@ -68,13 +68,6 @@ class Preset:
         if isinstance(lr, bool) or not isinstance(lr, numbers.Real) or not 0 < lr < math.inf:
             raise ValueError(f"Preset.lr must be a positive finite number, got {lr!r}")
 
-    def __getitem__(self, field: str):
-        if field not in _PRESET_FIELDS:
-            raise KeyError(field)
-        return getattr(self, field)
-
-
-_PRESET_FIELDS = frozenset(f.name for f in dataclasses.fields(Preset))
 
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",

@@ -22,8 +22,6 @@ from mva_tutorial.pretrained import save_checkpoint
 from mva_tutorial.run_config import preset
 from mva_tutorial.shapes import CATEGORIES
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def tiny_test():

@@ -43,11 +43,9 @@ def test_unknown_preset_names_the_choices(bad):
 
 def test_run_configs_is_a_read_only_view_of_the_presets():
     assert dict(RUN_CONFIGS) == PRESETS
-    assert RUN_CONFIGS["reduced"]["model"] == "default"  # field access by name
+    assert RUN_CONFIGS["reduced"].model == "default"
     with pytest.raises(TypeError):
         RUN_CONFIGS["other"] = PRESETS["tiny"]
-    with pytest.raises(KeyError):
-        RUN_CONFIGS["reduced"]["no_such_field"]
 
 
 def test_preset_is_frozen():

@@ -17,8 +17,6 @@ from mva_tutorial.evaluation.scoring import (
 )
 from mva_tutorial.methods import build_model
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def tiny_test():

@@ -5,8 +5,6 @@ from mva_tutorial.data import MVADataset
 from mva_tutorial.evaluate import occupancy_probs
 from mva_tutorial.methods import build_model
 
-torch.set_num_threads(1)
-
 
 def _model(method: str, seed: int = 0):
     torch.manual_seed(seed)
