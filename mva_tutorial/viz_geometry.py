@@ -24,6 +24,7 @@ import torch
 from . import camera
 from ._validate import check_shape
 from .viz import set_axes_equal
+from .voxels import grid_to_points
 
 _CORNERS = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))  # TL, TR, BR, BL in (u/W, v/H)
 
@@ -177,7 +178,7 @@ def plot_voxel_convention(ax, resolution: int = 4, cells=((0, 0, 0), (3, 1, 2)))
         ax.plot([a, a], [-0.5, 0.5], [-0.5, -0.5], color="0.75", lw=0.5)
         ax.plot([-0.5, 0.5], [a, a], [-0.5, -0.5], color="0.75", lw=0.5)
     for n, c in enumerate(cells):
-        centre = -0.5 + (np.asarray(c) + 0.5) / r
+        centre = grid_to_points(np.asarray(c), r)
         ax.scatter(*centre, color="k", s=10)
         xyz = ", ".join(f"{v:+.3f}" for v in centre)
         ax.text2D(0.0, 0.9 - 0.06 * n, f"cell [{c[0]}, {c[1]}, {c[2]}]: centre ({xyz})",

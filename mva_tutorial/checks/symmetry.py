@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import torch
 
-from ..grid import sample_distance_field
+from ..grid import cell_centers_torch, sample_distance_field
 from ..symmetry import TYPES, closure, coord_loss, min_closure_distance, spurious_loss
 from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed
 from .guard import call
@@ -213,8 +213,7 @@ def check_coord_loss(fn: Callable, hidden: bool = False) -> None:
 
 def _sphere_field(size: int, radii) -> torch.Tensor:
     """Distance fields ``(B, 1, S, S, S)`` of spheres of the given radii (a stand-in shape)."""
-    c = -0.5 + (torch.arange(size, dtype=torch.float64) + 0.5) / size
-    r = torch.stack(torch.meshgrid(c, c, c, indexing="ij"), -1).norm(dim=-1)
+    r = cell_centers_torch(size, torch.float64).norm(dim=-1)
     return torch.stack([(r - rad).abs() for rad in radii])[:, None]
 
 
