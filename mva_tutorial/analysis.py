@@ -42,18 +42,24 @@ def predict_types(model, rgb: torch.Tensor, mask: torch.Tensor) -> dict[str, tor
     return {"probs": probs, "coords": coords, "best": best, "best_coords": best_coords}
 
 
-def type_shares(model, items, n_views: int = 4) -> dict[str, dict[str, float]]:
-    """Where the probability goes: per category, the mean ``P^g`` over the foreground pixels.
+def type_shares(model, items, n_views: int = 4, by: str = "category"
+                ) -> dict[str, dict[str, float]]:
+    """Where the probability goes: per group of objects, the mean ``P^g`` over the foreground
+    pixels.
 
     Args:
         model: a model with ``encoder`` and ``config.types`` (ours, ours_nosym).
-        items: dataset items (dicts with ``rgb (K, 3, H, W)``, ``mask (K, 1, H, W)`` and
-            ``category``); the first ``n_views`` views of each are used.
+        items: dataset items (dicts with ``rgb (K, 3, H, W)``, ``mask (K, 1, H, W)`` and the
+            key named by ``by``); the first ``n_views`` views of each are used.
+        by: ``"category"`` or ``"symmetry"`` (the symmetry each object was built with, which
+            the dataset records for analysis only).
 
     Returns:
-        ``{category: {type: share}}`` (the shares of one category sum to 1), plus the key
-        ``"mean"``: the mean over the categories, each counting once.
+        ``{group: {type: share}}`` (the shares of one group sum to 1), plus the key
+        ``"mean"``: the mean over the groups, each counting once.
     """
+    if by not in ("category", "symmetry"):
+        raise ValueError(f"by must be 'category' or 'symmetry', got {by!r}")
     types = tuple(model.config.types)
     acc: dict[str, list[torch.Tensor]] = {}
     for item in items:
@@ -61,7 +67,7 @@ def type_shares(model, items, n_views: int = 4) -> dict[str, dict[str, float]]:
         probs = predict_types(model, item["rgb"][:n_views], mask)["probs"]  # (K, G, H, W)
         fg = mask[:, 0].bool()
         if fg.any():
-            acc.setdefault(item["category"], []).append(probs.permute(1, 0, 2, 3)[:, fg].mean(1))
+            acc.setdefault(item[by], []).append(probs.permute(1, 0, 2, 3)[:, fg].mean(1))
     if not acc:
         raise ValueError("no foreground pixel in any item: nothing to measure")
     out = {c: dict(zip(types, torch.stack(v).mean(0).tolist())) for c, v in acc.items()}

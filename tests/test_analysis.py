@@ -49,6 +49,16 @@ def test_type_shares_sum_to_one_per_category():
               "category": "chair"}]
     with pytest.raises(ValueError, match="no foreground"):
         type_shares(model, empty)
+    for item, sym in zip(items, ("reflect_y", "rot4_z", "reflect_y")):
+        item["symmetry"] = sym
+    by_sym = type_shares(model, items, n_views=2, by="symmetry")
+    assert set(by_sym) == {"reflect_y", "rot4_z", "mean"}
+    # the lamp and one chair are reflect_y: their group is the mean of those two objects
+    one = [type_shares(model, [it], n_views=2)[it["category"]] for it in items]
+    for t in model.config.types:
+        assert abs(by_sym["reflect_y"][t] - (one[0][t] + one[2][t]) / 2) < 1e-5
+    with pytest.raises(ValueError, match="by must be"):
+        type_shares(model, items, by="split")
 
 
 def test_type_costs_match_the_per_type_losses():
