@@ -43,15 +43,15 @@ from .evaluation import (  # re-exported: evaluate.evaluate_methods, ... stay va
 )
 from .methods import method_spec
 
-# the metrics notebooks 05 and 06 import from here (they live in metrics):
-from .metrics import THRESHOLDS, iou, occupancy_probs, per_category
+# the metrics notebooks 05, 06 and 08 use from here (they live in metrics):
+from .metrics import THRESHOLDS, iou, occupancy_probs, per_category, subset_indices
 from .paths import checkpoint_dir
 from .pretrained import check_device, load_checkpoint, train_command
 from .run_config import TrainConfig, dataset_config, preset, preset_names
 
 __all__ = ["THRESHOLDS", "DEFAULT_METHODS", "DEFAULT_VIEWS",
            "evaluate_methods", "evaluate_model", "iou", "load_models", "main",
-           "occupancy_probs", "per_category", "reproduce_tables",
+           "occupancy_probs", "per_category", "reproduce_tables", "subset_indices",
            "train_command"]
 
 DEFAULT_METHODS = ("ours", "ours_nosym", "dnp", "r2n2")
