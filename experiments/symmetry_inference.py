@@ -87,7 +87,7 @@ def main() -> None:
             sched.step()
             step += 1
             for k in sums:
-                sums[k] += float(terms[k])
+                sums[k] += float(terms[k].detach())
             if step % 100 == 0 or step == args.steps:
                 n = 100 if step % 100 == 0 else step % 100
                 rec = {"step": step, **{k: v / n for k, v in sums.items()},
