@@ -14,11 +14,11 @@ pre-training usually needs:
 
 and logs ``val_depth`` and ``val_pose`` on the first 65 validation objects every 1,000 steps,
 as ``train`` does (:func:`mva_tutorial.validation.validate_warmup`). Decisions on validation
-only. The logged runs (2,000 steps each, the cosine decay over 2,000), without and with both:
+only. The logged runs (5,000 steps each, as the shipped warm-up), without and with both:
 
-    python experiments/dnp_pose_regularisation.py --steps 2000 \\
+    python experiments/dnp_pose_regularisation.py \\
         --out experiments/dnp_pose_plain_log.jsonl
-    python experiments/dnp_pose_regularisation.py --steps 2000 --weight-decay 0.05 \\
+    python experiments/dnp_pose_regularisation.py --weight-decay 0.05 \\
         --colour-jitter 0.3 --out experiments/dnp_pose_wd0.05_cj0.3_log.jsonl
 """
 
