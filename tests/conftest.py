@@ -23,6 +23,15 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.slow)
 
 
+@pytest.fixture(scope="session")
+def tiny_test():
+    """The test split of the tiny dataset (5 input and 5 novel views per object), built into the
+    cache on first use; shared by the evaluation tests."""
+    from mva_tutorial.data import MVADataset
+
+    return MVADataset("test", n_views=5, n_novel=5, config="tiny")
+
+
 @pytest.fixture(autouse=True)
 def _close_figures():
     """Close every matplotlib figure a test opened (figures pile up across tests otherwise)."""

@@ -13,24 +13,13 @@ import json
 import numpy as np
 import pytest
 import torch
+from _inputs import tiny_model
 
 from mva_tutorial import evaluate as E
 from mva_tutorial import metrics
-from mva_tutorial.data import MVADataset
-from mva_tutorial.methods import build_model
 from mva_tutorial.pretrained import save_checkpoint
 from mva_tutorial.run_config import preset
 from mva_tutorial.shapes import CATEGORIES
-
-
-@pytest.fixture(scope="module")
-def tiny_test():
-    return MVADataset("test", n_views=5, n_novel=5, config="tiny")
-
-
-def _model(method: str, seed: int = 0):
-    torch.manual_seed(seed)
-    return build_model(method, "tiny").eval()
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +31,7 @@ def ckpt_dir(tmp_path_factory):
     train.train(train.TrainConfig(method="ours", config="tiny", steps=2, batch_size=2,
                                   val_every=2, val_objects=4), d)
     torch.set_num_threads(1)  # train sets two threads; the tiny evaluations below need one
-    save_checkpoint(_model("r2n2"), d / "r2n2.pt", method="r2n2", step=0)
+    save_checkpoint(tiny_model("r2n2"), d / "r2n2.pt", method="r2n2", step=0)
     return d
 
 
@@ -134,7 +123,7 @@ def test_reproduce_tables_with_train_retrains_every_method_first(tmp_path, monke
 
     def fake_train(cfg, out, device="cpu", **kw):
         calls.append((cfg.method, cfg.config, cfg.steps))
-        return save_checkpoint(_model(cfg.method), out / f"{cfg.method}.pt", cfg.method, 0)
+        return save_checkpoint(tiny_model(cfg.method), out / f"{cfg.method}.pt", cfg.method, 0)
 
     monkeypatch.setattr(train, "train", fake_train)
     s = E.reproduce_tables(tmp_path / "res", train=True, methods=("ours", "dnp"), views=(1,),

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from _inputs import tiny_model
 
 from mva_tutorial.data import MVADataset
 from mva_tutorial.evaluation.scoring import (
@@ -18,18 +19,8 @@ from mva_tutorial.evaluation.scoring import (
 from mva_tutorial.methods import build_model
 
 
-@pytest.fixture(scope="module")
-def tiny_test():
-    return MVADataset("test", n_views=5, n_novel=5, config="tiny")
-
-
-def _model(method: str, seed: int = 0):
-    torch.manual_seed(seed)
-    return build_model(method, "tiny").eval()
-
-
 def test_evaluate_methods_with_k_views_equals_a_k_view_dataset(tiny_test):
-    model = _model("ours")
+    model = tiny_model("ours")
     res = evaluate_methods({"ours": model}, tiny_test, views=(2, 5), indices=[0, 1, 2],
                              verbose=False)
     assert set(res["ours"]) == {2, 5}
@@ -53,7 +44,7 @@ def test_image_metrics_match_their_definitions(tiny_test):
     """L1 x100, PSNR and SSIM of the novel views against values computed here from their
     definitions: a perfect render gives L1 0 and SSIM 1; a known distortion gives the L1 and
     PSNR (data range 1, averaged over the views) of the formula."""
-    model = _model("ours")
+    model = tiny_model("ours")
     batch = torch.utils.data.default_collate([tiny_test[i] for i in range(2)])
     gt = batch["novel_rgb"]  # (B, V, 3, H, W)
     rendered = {"views": gt}
@@ -77,7 +68,7 @@ def test_image_metrics_match_their_definitions(tiny_test):
 
 def test_check_compatible_names_both_sizes(tiny_test):
     batch = torch.utils.data.default_collate([tiny_test[0]])
-    check_compatible(_model("ours"), batch, "ours")  # the tiny model on the tiny data
+    check_compatible(tiny_model("ours"), batch, "ours")  # the tiny model on the tiny data
     with pytest.raises(ValueError, match=r"big: the model works on .* the dataset has"):
         check_compatible(build_model("ours", "default"), batch, "big")
 

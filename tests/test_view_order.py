@@ -1,14 +1,9 @@
 import torch
+from _inputs import tiny_model
 
 import mva_tutorial.view_order as V
 from mva_tutorial.data import MVADataset
 from mva_tutorial.evaluate import occupancy_probs
-from mva_tutorial.methods import build_model
-
-
-def _model(method: str, seed: int = 0):
-    torch.manual_seed(seed)
-    return build_model(method, "tiny").eval()
 
 
 def test_view_orders_are_distinct_permutations_other_than_the_original():
@@ -27,7 +22,7 @@ def _median_threshold(model, ds, idx):
 def test_ours_ignores_the_view_order_and_r2n2_does_not():
     tiny_test = MVADataset("test", n_views=5, n_novel=5, config="tiny")
     idx = [0, 1, 2, 3]
-    ours, r2n2 = _model("ours"), _model("r2n2")
+    ours, r2n2 = tiny_model("ours"), tiny_model("r2n2")
     for m in (ours, r2n2):  # a threshold where the binarisation is sensitive at all
         _median_threshold(m, tiny_test, idx)
     o = V.order_sensitivity(ours, tiny_test, n_views=4, n_orders=3, indices=idx)
