@@ -32,7 +32,6 @@ class Preset:
 
     ``dataset`` is a key of the dataset configs (``"tiny"`` or ``"small"``), ``model`` the
     size :func:`mva_tutorial.methods.model_config` takes (``"default"`` or ``"tiny"``).
-    ``p["steps"]`` reads a field like ``p.steps`` does.
 
     >>> Preset("demo", "tiny", "tiny", 0, 5, 2, 5, 4, 1e-3).steps
     5
