@@ -87,8 +87,9 @@ def _train_all(methods: Sequence[str], folder: Path, run_config: str, device: st
 
     run = preset(run_config)
     for m in methods:
-        print(f"training {m} ({run.name}: {run.pretrain_steps} warm-up and {run.steps} "
-              f"joint steps) into {folder}", flush=True)
+        warm, joint = run.steps_of(m)
+        print(f"training {m} ({run.name}: {warm} warm-up and {joint} joint steps) into "
+              f"{folder}", flush=True)
         T.train(TrainConfig.from_preset(run, method=m), folder, device,
                 overwrite=True)  # --train asks to retrain every method
 

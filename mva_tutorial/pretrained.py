@@ -192,7 +192,10 @@ def load_checkpoint(path: str | os.PathLike,
                          "diverged or the file is damaged: retrain it")
     try:
         # the checkpoint's own config (its types too: train --types) over the method's defaults
-        config = spec.config_class.from_dict({**spec.fixed, **ckpt["model_config"]})
+        # a config without "occlusion" comes from a checkpoint written before the field
+        # existed, whose renderer is the "local" occlusion network
+        saved_config = {"occlusion": "local", **ckpt["model_config"]}
+        config = spec.config_class.from_dict({**spec.fixed, **saved_config})
         model = spec.model_class(config)
         state = {k: v.float() if v.is_floating_point() else v for k, v in saved.items()}
         model.load_state_dict(state)

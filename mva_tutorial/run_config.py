@@ -23,6 +23,20 @@ from .data.config import DatasetConfig
 
 PRETRAIN_STEPS = 5000  # warm-up steps of the per-pixel networks at --config reduced
 
+BUDGET_STEPS: Mapping[str, tuple[int, int]] = types.MappingProxyType({
+    "ours": (PRETRAIN_STEPS, 2000),
+    "ours_nosym": (6200, 2500),
+    "ours_cont": (5750, 2300),
+    "dnp": (5550, 2200),
+    "r2n2": (0, 4700),
+})
+"""``method -> (warm-up steps, joint steps)`` of the ``reduced`` preset: equal compute budgets.
+
+Every method gets the seconds that ``ours`` spends on its 5,000 warm-up and 2,000 joint steps,
+priced by each method's own seconds per step (``python benchmarks/bench_budget.py``, which
+prints this table; the figures and the CPU are in docs/performance.md): a method with cheaper
+steps gets more of them. 3D-R2N2 has no warm-up stage."""
+
 MODEL_SIZES = ("default", "tiny")  # the sizes mva_tutorial.methods.model_config takes
 
 
@@ -50,6 +64,9 @@ class Preset:
     val_every: int
     val_objects: int
     lr: float
+    # method -> (pretrain_steps, steps) where a method's budget differs from the fields above
+    method_steps: Mapping[str, tuple[int, int]] = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({}))
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -66,12 +83,30 @@ class Preset:
         lr = self.lr
         if isinstance(lr, bool) or not isinstance(lr, numbers.Real) or not 0 < lr < math.inf:
             raise ValueError(f"Preset.lr must be a positive finite number, got {lr!r}")
+        for method, counts in self.method_steps.items():
+            ok = isinstance(counts, tuple) and len(counts) == 2
+            if not ok:
+                raise ValueError(f"Preset.method_steps[{method!r}] must be (pretrain_steps, "
+                                 f"steps), got {counts!r}")
+            check_positive_int(counts[0], f"Preset.method_steps[{method!r}][0]", minimum=0)
+            check_positive_int(counts[1], f"Preset.method_steps[{method!r}][1]")
+
+    def steps_of(self, method: str) -> tuple[int, int]:
+        """``(pretrain_steps, steps)`` of ``method`` in this preset (its equal-budget counts
+        where the preset has them).
+
+        >>> preset("reduced").steps_of("ours"), preset("reduced").steps_of("r2n2")
+        ((5000, 2000), (0, 4700))
+        >>> preset("tiny").steps_of("r2n2")
+        (10, 20)
+        """
+        return self.method_steps.get(method, (self.pretrain_steps, self.steps))
 
 
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
-                      val_objects=65, lr=1e-3),
+                      val_objects=65, lr=1e-3, method_steps=BUDGET_STEPS),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
                    batch_size=2, val_every=10, val_objects=8, lr=1e-3),
 }
@@ -143,7 +178,7 @@ class TrainConfig:
     pretrain_steps: int = 0  # warm-up steps of the per-pixel networks alone (before the joint)
     batch_size: int = 4
     n_views: int = 4  # views per object at validation
-    train_views: tuple[int, int] = (1, 5)  # a random number of views per training step
+    train_views: tuple[int, int] = (4, 4)  # input views per step: K = 4 (paper section 4)
     n_novel: int = 5
     lr: float = 1e-3
     val_every: int = 250
@@ -162,7 +197,7 @@ class TrainConfig:
 
         >>> c = TrainConfig.from_preset("small", method="dnp", steps=7)
         >>> c.config, c.method, c.steps, c.pretrain_steps, c.batch_size
-        ('reduced', 'dnp', 7, 5000, 4)
+        ('reduced', 'dnp', 7, 5550, 4)
         >>> TrainConfig.from_preset("tiny", config="reduced")
         Traceback (most recent call last):
         ...
@@ -172,7 +207,8 @@ class TrainConfig:
             raise TypeError("from_preset takes the config from the preset; pass another preset "
                             "name")
         p = preset(name)
-        fields = dict(config=p.name, steps=p.steps, pretrain_steps=p.pretrain_steps,
+        pretrain_steps, steps = p.steps_of(overrides.get("method", cls.method))
+        fields = dict(config=p.name, steps=steps, pretrain_steps=pretrain_steps,
                       batch_size=p.batch_size, lr=p.lr, val_every=p.val_every,
                       val_objects=p.val_objects)
         return cls(**{**fields, **overrides})

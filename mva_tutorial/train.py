@@ -214,7 +214,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="runs",
                    help="output folder (default: runs; the shipped checkpoints were trained "
                         "into data_small/checkpoints)")
-    p.add_argument("--steps", type=int, default=None, help="joint steps (default: the config's)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="joint steps (default: the method's equal-budget count in the config, "
+                        "run_config.BUDGET_STEPS)")
     p.add_argument("--pretrain-steps", type=int, default=None,
                    help="warm-up steps of the per-pixel networks alone, before the joint steps "
                         "(default: the config's; 0 for none)")
@@ -226,9 +228,9 @@ def main(argv=None) -> int:
                         "resume file); without it or --resume an existing run is refused")
     p.add_argument("--seed", type=int, default=0, help="weights, batches and views (default 0)")
     p.add_argument("--train-views", default=None,
-                   help="input views per object in each training step: K (the paper trains "
-                        "with 4) or LO-HI, a random number per step (default: the config's, "
-                        f"{TrainConfig.train_views[0]}-{TrainConfig.train_views[1]})")
+                   help="input views per object in each training step: K, or LO-HI for a "
+                        "random number per step (default 4, the paper's K = 4; 1-5 is the "
+                        "package's variant that trains for every view count)")
     p.add_argument("--no-detach", action="store_true",
                    help="let the task losses reach the coordinates and probabilities")
     p.add_argument("--types", default=None,

@@ -129,8 +129,9 @@ def test_reproduce_tables_with_train_retrains_every_method_first(tmp_path, monke
     s = E.reproduce_tables(tmp_path / "res", train=True, methods=("ours", "dnp"), views=(1,),
                            checkpoints=tmp_path / "ck", config="tiny", limit=2,
                            order_per_category=0, verbose=False)
-    assert calls == [("ours", "reduced", preset("reduced").steps),
-                     ("dnp", "reduced", preset("reduced").steps)]
+    # each method its equal-budget joint steps (run_config.BUDGET_STEPS)
+    assert calls == [("ours", "reduced", preset("reduced").steps_of("ours")[1]),
+                     ("dnp", "reduced", preset("reduced").steps_of("dnp")[1])]
     assert s["evaluated"] == ["dnp", "ours"] and s["missing"] == [] and s["objects"] == 2
     json.dumps(s)  # the summary goes into summary.json
 

@@ -363,7 +363,7 @@ def test_setup_run_builds_the_state_and_logs_the_start(tmp_path):
     from mva_tutorial.train import setup_run
 
     state = setup_run(_cfg(pretrain_steps=2, steps=3), tmp_path)
-    assert (state.step, state.n_warm, state.total, state.views) == (0, 2, 5, (1, 5))
+    assert (state.step, state.n_warm, state.total, state.views) == (0, 2, 5, (4, 4))
     assert state.warm is not None and set(state.states) == {
         "optimizer", "scheduler", "warm_optimizer", "warm_scheduler"}
     assert state.cfg.weights is not None and state.model.training

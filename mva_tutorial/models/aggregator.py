@@ -61,7 +61,7 @@ class ModelConfig(ConfigIO):
     occupancy_hidden: int = 16  # hidden channels of the occupancy head
     score_width: int = 8  # hidden channels of the renderer's occlusion network
     decoder_width: int = 32  # channels of the renderer's 2D decoder
-    occlusion: str = "local"  # the renderer's occlusion network: "local" or "ray"
+    occlusion: str = "ray"  # the renderer's occlusion network: "ray" or "local"
 
     tuple_fields = ("unet2d_widths", "unet3d_widths")
     int_fields = ("n_cont", "resolution", "feat_channels", "volume_channels", "image_size",

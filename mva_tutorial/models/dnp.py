@@ -68,7 +68,7 @@ class DnPConfig(ConfigIO):
     occupancy_hidden: int = 16
     score_width: int = 8
     decoder_width: int = 32
-    occlusion: str = "local"  # the renderer's occlusion network: "local" or "ray"
+    occlusion: str = "ray"  # the renderer's occlusion network: "ray" or "local"
     pose_widths: tuple[int, ...] = (16, 32, 64, 128)  # PoseNet stages (2 basic blocks each)
     fov_deg: float = FOV_DEG  # the known intrinsics when forward gets no K
     distance: float = DISTANCE  # camera distance of the look-at

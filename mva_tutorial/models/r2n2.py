@@ -54,7 +54,7 @@ class R2N2Config(ConfigIO):
     threshold: float = 0.5
     score_width: int = 8
     decoder_width: int = 32  # the renderer's 2D decoder
-    occlusion: str = "local"  # the renderer's occlusion network: "local" or "ray"
+    occlusion: str = "ray"  # the renderer's occlusion network: "ray" or "local"
 
     tuple_fields = ("encoder_widths", "decoder_widths")
     int_fields = ("resolution", "state_grid", "state_channels", "input_channels",

@@ -140,7 +140,7 @@ class DepthScoreNet(nn.Module):
     """
 
     def __init__(self, channels: int, width: int = 8, kernel_size: int = 1,
-                 occlusion: str = "local", depth_samples: int = 32):
+                 occlusion: str = "ray", depth_samples: int = 32):
         super().__init__()
         if occlusion not in OCCLUSION:
             raise ValueError(f"occlusion must be one of {OCCLUSION}, got {occlusion!r}")
@@ -205,7 +205,7 @@ class VolumeRenderer(nn.Module):
 
     def __init__(self, channels: int = 16, image_size: int = 64, ray_grid: int = 32,
                  depth_samples: int = 32, near: float = 1.25, far: float = 2.75,
-                 score_width: int = 8, decoder_width: int = 32, occlusion: str = "local"):
+                 score_width: int = 8, decoder_width: int = 32, occlusion: str = "ray"):
         super().__init__()
         if not 0 < near < far:
             raise ValueError(f"need 0 < near < far, got near={near}, far={far}")
