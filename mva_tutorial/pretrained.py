@@ -277,12 +277,13 @@ def load_resume(path: str | os.PathLike, model: nn.Module, states: dict, device,
 def run_files(out: str | os.PathLike, method: str) -> dict[str, Path]:
     """The files a run of ``method`` writes into ``out``: ``checkpoint`` (``<method>.pt``),
     ``log`` (``<method>_log.jsonl``, complete runs only), ``running_log`` (the log of the run in
-    progress, renamed to ``log`` when the checkpoint is written) and ``last`` (the resume file
-    ``<method>_last.pt``)."""
+    progress, renamed to ``log`` when the checkpoint is written), ``last`` (the resume file
+    ``<method>_last.pt``) and ``best`` (the best validated state of the stage in progress,
+    ``<method>_best.pt``: :mod:`mva_tutorial.selection`)."""
     out = Path(out)
     return {"checkpoint": out / f"{method}.pt", "log": out / f"{method}_log.jsonl",
             "running_log": out / f"{method}_log.running.jsonl",
-            "last": out / f"{method}_last.pt"}
+            "last": out / f"{method}_last.pt", "best": out / f"{method}_best.pt"}
 
 
 def check_out_folder(out: str | os.PathLike, method: str, resume: bool = False,

@@ -188,6 +188,7 @@ class TrainConfig:
     weights: dict | None = None  # loss term -> weight; None: the method's defaults
     types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
     fast: bool = True  # the fast path (mva_tutorial.fast.fast_step); --no-fast: the plain one
+    select: bool = True  # each stage ends with its best validated state (mva_tutorial.selection)
 
     @classmethod
     def from_preset(cls, name: str | Preset = "reduced", **overrides) -> TrainConfig:

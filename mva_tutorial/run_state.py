@@ -35,6 +35,7 @@ from .methods import (
 )
 from .pretrained import check_out_folder, load_resume, run_files, save_resume
 from .run_config import TrainConfig, check_train_views, cosine_schedule, preset
+from .selection import BestState
 from .version import __version__
 
 __all__ = ["RunState", "Stages", "dist_info", "endless_batches", "first_views", "setup_run",
@@ -121,6 +122,7 @@ class RunState:
     joint_batches: Iterator[dict]
     view_rng: torch.Generator
     tuners: dict  # warm-up stage (True) / joint stage (False) -> ThreadTuner or None
+    best: BestState  # the best validated state of the stage in progress (cfg.select)
     t0: float
     stage_t0: float
     stage_step0: int
@@ -230,6 +232,9 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
             shutil.copyfile(files["log"], log_path)  # continue the finished run's log
     elif rank == 0 and log_path.exists():
         log_path.unlink()  # --overwrite: the unfinished log of the run it replaces
+    best = BestState(files["best"])
+    if step == 0 and rank == 0:
+        best.clear()  # a run from step 0 selects among its own states only
     # one module for both stages, so that one DistributedDataParallel reducer serves both
     # (the warm-up leaves the 3D parameters unused, hence find_unused_parameters)
     stages = Stages(training_loss(cfg.method, model), warm)
@@ -249,7 +254,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         view_rng=torch.Generator().manual_seed(cfg.seed + 1 + step),  # the same on every rank
         # the fast path's thread count that measures fastest, one tuner per stage on the CPU
         tuners={w: ThreadTuner() if dev.type == "cpu" else None for w in (True, False)},
-        t0=t0, stage_t0=t0, stage_step0=step)
+        best=best, t0=t0, stage_t0=t0, stage_step0=step)
     # a resumed run says so: its log may repeat the steps after the checkpoint
     state.log({"event": "start" if step == 0 else "resume", "step": step,
                "config": dataclasses.asdict(cfg), "version": __version__,

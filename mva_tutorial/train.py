@@ -60,6 +60,7 @@ from .run_config import (  # re-exported: train.TrainConfig, train.RUN_CONFIGS, 
     preset_names,
 )
 from .run_state import RunState, endless_batches, first_views, setup_run, to_device
+from .selection import joint_score, warmup_score
 from .validation import validate, validate_warmup
 
 __all__ = ["PRETRAIN_STEPS", "RUN_CONFIGS", "RunState", "TrainConfig", "check_train_views",
@@ -102,13 +103,18 @@ def _validate_step(state: RunState, warming: bool, bar) -> None:
     ``4 * val_every`` warm-up steps and at its end, IoU and L1 every ``val_every`` joint steps
     and at the last; each logged and followed by the resume file (rank 0)."""
     cfg, step = state.cfg, state.step
-    if warming and (step % (4 * cfg.val_every) == 0 or step == state.n_warm):
+    warm_end = warming and step == state.n_warm
+    if warming and (step % (4 * cfg.val_every) == 0 or warm_end):
         if state.rank == 0:
             v = validate_warmup(state.warm, state.warm_val, state.dev, cfg.val_objects)
             state.log({"step": step, **v})
             bar.write(f"warm-up step {step}: " + "  ".join(f"{n} {x:.4f}" for n, x in v.items()))
+            if cfg.select:
+                state.best.offer("warmup", step, warmup_score(v), state.model)
+            if warm_end:
+                _select(state, "warmup")  # before the resume file, which then holds it
             state.save_last()
-            if step == state.n_warm:
+            if warm_end:
                 state.log({"event": "warmup_done", "step": step,
                            "seconds": time.time() - state.t0})
     elif not warming and ((step - state.n_warm) % cfg.val_every == 0 or step == state.total):
@@ -116,11 +122,25 @@ def _validate_step(state: RunState, warming: bool, bar) -> None:
             v = validate(state.model, state.val_set, state.dev, cfg.val_objects)
             state.log({"step": step, **v})
             bar.write(f"step {step}: val IoU {v['val_iou']:.3f}  L1x100 {v['val_l1x100']:.2f}")
+            if cfg.select:
+                state.best.offer("joint", step, joint_score(v), state.model)
             state.save_last()
     else:
         return
     if state.world > 1:
         dist.barrier()
+        if warm_end and state.rank != 0:
+            _select(state, "warmup")
+
+
+def _select(state: RunState, stage: str) -> None:
+    """With ``cfg.select``, load the stage's best validated state into the model and log it
+    (the ``selected`` event, rank 0)."""
+    if not state.cfg.select:
+        return
+    step = state.best.restore(stage, state.model)
+    if step is not None:
+        state.log({"event": "selected", "selected_stage": stage, "step": step})
 
 
 def run_steps(state: RunState, max_steps: int | None = None) -> RunState:
@@ -154,7 +174,8 @@ def run_steps(state: RunState, max_steps: int | None = None) -> RunState:
 
 
 def finish_run(state: RunState, dump_params: bool = False) -> Path:
-    """End the run of ``state``: restore the tuned thread counts, choose the binarisation
+    """End the run of ``state``: restore the tuned thread counts and (``cfg.select``) the
+    joint stage's best validated state (:mod:`mva_tutorial.selection`), choose the binarisation
     threshold on the validation split, save ``<method>.pt`` (:func:`save_checkpoint`), log the
     ``threshold`` and ``done`` events and let the running log replace ``<method>_log.jsonl``
     (rank 0); leave the process group. Returns the checkpoint's path (on every rank).
@@ -163,6 +184,10 @@ def finish_run(state: RunState, dump_params: bool = False) -> Path:
     for tuner in state.tuners.values():
         if tuner is not None and cfg.fast:
             tuner.restore()
+    if state.step > state.n_warm:  # a joint stage ran: its best validated state (cfg.select)
+        _select(state, "joint")
+    saved_step = (state.best.step("joint") if cfg.select and state.step > state.n_warm
+                  else None)
     out = state.files["checkpoint"].parent
     if dump_params:
         torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()},
@@ -176,7 +201,8 @@ def finish_run(state: RunState, dump_params: bool = False) -> Path:
         model.set_threshold(threshold)
         state.log({"event": "threshold", "threshold": threshold,
                    "val_iou_at_threshold": val_iou})
-        save_checkpoint(model, ckpt, method=cfg.method, step=state.step, train_config=cfg,
+        save_checkpoint(model, ckpt, method=cfg.method,
+                        step=state.step if saved_step is None else saved_step, train_config=cfg,
                         manifest_hash=data.manifest_hash(state.train_set.root, "train"))
         state.log({"event": "done", "seconds": time.time() - state.t0, "checkpoint": ckpt.name})
         os.replace(state.log_path, state.files["log"])  # complete: its log replaces the old one
@@ -239,6 +265,9 @@ def main(argv=None) -> int:
     p.add_argument("--no-fast", action="store_true",
                    help="the plain path: value checks in every forward and a fixed thread count "
                         "(default: the fast path, mva_tutorial.fast.fast_step)")
+    p.add_argument("--no-select", action="store_true",
+                   help="keep the last state of each stage (default: its best validated one, "
+                        "mva_tutorial.selection)")
     p.add_argument("--dump-params", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     try:
@@ -255,7 +284,7 @@ def _main(args) -> int:
         overrides["train_views"] = check_train_views(args.train_views)
     cfg = TrainConfig.from_preset(
         preset(args.config), method=args.method, seed=args.seed,
-        detach_coords=not args.no_detach, fast=not args.no_fast,
+        detach_coords=not args.no_detach, fast=not args.no_fast, select=not args.no_select,
         types=None if args.types is None else tuple(args.types.split(",")), **overrides)
     train(cfg, args.out, args.device, args.resume, args.dump_params, args.overwrite)
     return 0

@@ -136,7 +136,7 @@ def test_run_files_and_the_out_folder_check(tmp_path):
     files = run_files(tmp_path, "dnp")
     assert {k: p.name for k, p in files.items()} == {
         "checkpoint": "dnp.pt", "log": "dnp_log.jsonl",
-        "running_log": "dnp_log.running.jsonl", "last": "dnp_last.pt"}
+        "running_log": "dnp_log.running.jsonl", "last": "dnp_last.pt", "best": "dnp_best.pt"}
     check_out_folder(tmp_path, "dnp")  # an empty folder: a new run may start
     files["log"].write_text("")
     with pytest.raises(FileExistsError, match="dnp_log.jsonl.*--resume"):

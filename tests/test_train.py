@@ -191,8 +191,10 @@ def test_warmup_trains_only_the_per_pixel_network(tmp_path):
 
 
 def test_warmup_then_joint_and_resume_across_stages(tmp_path):
-    train(_cfg(pretrain_steps=2, steps=1, val_every=1), tmp_path)  # saves _last at step 2 and 3
-    ckpt = train(_cfg(pretrain_steps=2, steps=3, val_every=1), tmp_path, resume=True)
+    # select=False: the checkpoint is the last step's (selection: tests/test_selection.py)
+    train(_cfg(pretrain_steps=2, steps=1, val_every=1, select=False), tmp_path)  # _last at 2, 3
+    ckpt = train(_cfg(pretrain_steps=2, steps=3, val_every=1, select=False), tmp_path,
+                 resume=True)
     _, meta = load_checkpoint(ckpt)
     assert meta["step"] == 5
     log = _log(tmp_path)
@@ -392,7 +394,7 @@ def test_run_steps_runs_n_steps_then_the_rest(tmp_path):
     run_steps(state)
     assert state.step == state.total == 5
     log = _log_lines(state.log_path)
-    assert [r["event"] for r in log if "event" in r] == ["start", "warmup_done"]
+    assert [r["event"] for r in log if "event" in r] == ["start", "selected", "warmup_done"]
     assert [r["stage"] for r in log if "stage" in r] == ["joint"]  # the record at the last step
     assert log[-1]["step"] == 5 and "val_iou" in log[-1]
     assert not state.files["checkpoint"].exists()
