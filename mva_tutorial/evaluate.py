@@ -48,6 +48,7 @@ from .metrics import THRESHOLDS, iou, occupancy_probs, per_category, subset_indi
 from .paths import checkpoint_dir
 from .pretrained import check_device, load_checkpoint, train_command
 from .run_config import TrainConfig, dataset_config, preset, preset_names
+from .run_records import run_records
 
 __all__ = ["THRESHOLDS", "DEFAULT_METHODS", "DEFAULT_VIEWS",
            "evaluate_methods", "evaluate_model", "iou", "load_models", "main",
@@ -145,6 +146,7 @@ def reproduce_tables(out_dir="results", train: bool = False,
     finally:
         torch.set_num_threads(before)
     results.missing, results.checkpoints = list(missing), folder
+    results.training = run_records(folder, [m for m in methods if m in models])
     files = write_results(out, results, verbose)
     return results.summary(files, round(time.time() - t0, 1))
 

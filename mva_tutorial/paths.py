@@ -43,3 +43,21 @@ def checkpoint_dir() -> Path:
 def quick_mode() -> bool:
     """True when ``MVA_TUTORIAL_QUICK=1``: notebooks shorten live training loops."""
     return os.environ.get("MVA_TUTORIAL_QUICK", "0") not in ("", "0", "false", "False")
+
+
+def source_commit() -> str | None:
+    """The git commit of the package's checkout (``git rev-parse HEAD`` in :data:`REPO_ROOT`,
+    with ``-dirty`` when tracked files differ from it), or None outside a git checkout: the
+    training log records it, so a shipped checkpoint names the code that trained it."""
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--"], cwd=REPO_ROOT,
+                               capture_output=True, timeout=10).returncode != 0
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("-dirty" if dirty else "")

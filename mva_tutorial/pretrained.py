@@ -131,6 +131,16 @@ def _verify_digest(ckpt: dict, path: Path) -> None:
                          "saved with them; copy or download the file again, or retrain it")
 
 
+def read_checkpoint(path: str | os.PathLike) -> dict:
+    """The checkpoint's dict as saved (``method``, ``step``, ``model_config``,
+    ``train_config``, ``state_dict``, ...), its checksum verified, without building a model:
+    for reading what a checkpoint is (:mod:`mva_tutorial.run_records`)."""
+    path = Path(path)
+    ckpt = _read(path)
+    _verify_digest(ckpt, path)
+    return ckpt
+
+
 def check_device(device: str | torch.device) -> torch.device:
     """``device`` as a ``torch.device``; ``ValueError`` for a name torch does not know or a
     CUDA device when CUDA is not available."""

@@ -33,6 +33,7 @@ from .methods import (
     training_loss,
     warmup_loss,
 )
+from .paths import source_commit
 from .pretrained import check_out_folder, load_resume, run_files, save_resume
 from .run_config import TrainConfig, check_train_views, cosine_schedule, preset
 from .selection import BestState
@@ -259,6 +260,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     state.log({"event": "start" if step == 0 else "resume", "step": step,
                "config": dataclasses.asdict(cfg), "version": __version__,
                "world_size": world, "device": device, "threads": torch.get_num_threads(),
-               "warmup_steps": n_warm})
+               "warmup_steps": n_warm, "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+               "torch": torch.__version__, "commit": source_commit()})
     model.train()
     return state

@@ -106,6 +106,8 @@ def test_cli_writes_the_results_folder_with_dashes_for_missing_methods(ckpt_dir,
     assert "| DnP (paper, ShapeNet) | 0.576 |" in table1
     assert "The paper's findings at this scale" in md and "| holds here? |" in md
     assert "View-order sensitivity" in md
+    trained = md.split("## How each method was trained")[1]  # a row per evaluated checkpoint
+    assert "| ours |" in trained and "| r2n2 |" in trained and "| dnp |" not in trained
     for png in ("iou_vs_views.png", "l1_vs_views.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     order = {r["method"]: r for r in _read(out / "order_sensitivity.csv")}

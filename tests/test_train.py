@@ -358,6 +358,8 @@ def test_train_views_accepts_the_papers_four_and_a_range(tmp_path, capsys):
     train(_cfg(steps=2, val_every=2, train_views=(4, 4)), tmp_path)
     start = _log(tmp_path)[0]
     assert start["config"]["train_views"] == [4, 4] and start["config"]["n_novel"] == 5
+    assert start["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert start["commit"] is None or len(start["commit"].split("-")[0]) == 40
 
 
 def test_setup_run_builds_the_state_and_logs_the_start(tmp_path):

@@ -13,6 +13,7 @@ from .. import tables as T
 from .._validate import atomic_write_text
 from ..paper_numbers import NOTE, PAPER_IOU, PAPER_L1
 from ..pretrained import train_command
+from ..run_records import records_markdown
 
 __all__ = ["METRIC_FILES", "THRESHOLD_NOTE", "EvaluationResults", "write_results"]
 
@@ -37,6 +38,8 @@ class EvaluationResults:
         subset: whether they are a subset (``--per-category`` / ``--limit``).
         missing: the methods without a checkpoint in ``checkpoints``.
         order: ``{method: order_sensitivity dict}`` of the view-order test (empty: skipped).
+        training: how each evaluated checkpoint was trained
+            (:func:`~mva_tutorial.run_records.run_records`), a table of ``tables.md``.
     """
 
     metrics: dict
@@ -50,6 +53,7 @@ class EvaluationResults:
     missing: Sequence[str] = ()
     checkpoints: Path | None = None
     order: dict = dataclasses.field(default_factory=dict)
+    training: list = dataclasses.field(default_factory=list)  # run_records.run_records
 
     def rows(self) -> dict[str, list[dict]]:
         """``{metric: tables.metric_rows}`` for ``iou``, ``l1x100``, ``psnr`` and ``ssim``."""
@@ -97,6 +101,9 @@ def write_results(out: str | Path, results: EvaluationResults, verbose: bool = T
         files.append(T.write_order(out / "order_sensitivity.csv", results.order))
     md = T.report_markdown(rows, results.methods, results.views, results.order, results.title(),
                            results.notes())
+    if results.training:
+        md = (md.rstrip("\n") + "\n\n## How each method was trained\n\n"
+              + records_markdown(results.training) + "\n")
     files.append(atomic_write_text(out / "tables.md", md))
     if results.metrics:
         import matplotlib.pyplot as plt
