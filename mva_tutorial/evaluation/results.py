@@ -11,6 +11,7 @@ from pathlib import Path
 
 from .. import tables as T
 from .._validate import atomic_write_text
+from ..ablation import ablation_markdown, symmetry_ablation
 from ..paper_numbers import NOTE, PAPER_IOU, PAPER_L1
 from ..pretrained import train_command
 from ..run_records import records_markdown
@@ -101,6 +102,10 @@ def write_results(out: str | Path, results: EvaluationResults, verbose: bool = T
         files.append(T.write_order(out / "order_sensitivity.csv", results.order))
     md = T.report_markdown(rows, results.methods, results.views, results.order, results.title(),
                            results.notes())
+    k = 4 if 4 in results.views else results.views[-1]
+    ablation = ablation_markdown(symmetry_ablation(rows["iou"], rows["l1x100"], k), k)
+    if ablation:
+        md = md.rstrip("\n") + "\n\n## The symmetry ablation\n\n" + ablation + "\n"
     if results.training:
         md = (md.rstrip("\n") + "\n\n## How each method was trained\n\n"
               + records_markdown(results.training) + "\n")
@@ -116,7 +121,6 @@ def write_results(out: str | Path, results: EvaluationResults, verbose: bool = T
             files.append(T.save_figure(fig, out / name))
             plt.close(fig)
     if verbose:
-        k = 4 if 4 in results.views else results.views[-1]
         print(T.markdown_table(rows["iou"], results.methods, k, PAPER_IOU, ".3f",
                                "Table 1: IoU"))
         print(T.markdown_table(rows["l1x100"], results.methods, k, PAPER_L1, ".2f",
