@@ -89,6 +89,7 @@ def _train_all(methods: Sequence[str], folder: Path, run_config: str, device: st
     run = preset(run_config)
     for m in methods:
         warm, joint = run.steps_of(m)
+        warm = warm if method_spec(m).warmup_class is not None else 0  # 3D-R2N2 has none
         print(f"training {m} ({run.name}: {warm} warm-up and {joint} joint steps) into "
               f"{folder}", flush=True)
         T.train(TrainConfig.from_preset(run, method=m), folder, device,

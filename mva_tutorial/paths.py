@@ -47,16 +47,21 @@ def quick_mode() -> bool:
 
 def source_commit() -> str | None:
     """The git commit of the package's checkout (``git rev-parse HEAD`` in :data:`REPO_ROOT`,
-    with ``-dirty`` when tracked files differ from it), or None outside a git checkout: the
-    training log records it, so a shipped checkpoint names the code that trained it."""
+    with ``-dirty`` when the code differs from it: the package, ``benchmarks/``,
+    ``experiments/`` and the install files, not the data or checkpoints), or None outside the
+    package's own checkout: the training log records it, so a shipped checkpoint names the code
+    that trained it."""
     import subprocess
 
+    if not (REPO_ROOT / "pyproject.toml").exists():  # installed, not a checkout
+        return None
+    code = ["mva_tutorial", "benchmarks", "experiments", "pyproject.toml", "environment.txt"]
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True,
                               text=True, timeout=10)
         if head.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--"], cwd=REPO_ROOT,
+        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", *code], cwd=REPO_ROOT,
                                capture_output=True, timeout=10).returncode != 0
     except (OSError, subprocess.SubprocessError):
         return None

@@ -225,8 +225,7 @@ def load_pretrained(name: str, device: str | torch.device = "cpu") -> torch.nn.M
     carrying the binarisation ``threshold`` chosen on the validation split.
 
     ``name`` is a method of :data:`mva_tutorial.methods.METHODS`: ``"ours"``,
-    ``"ours_nosym"``, ``"dnp"`` or ``"r2n2"`` (``"ours_cont"`` where it has been trained into
-    ``data_small/checkpoints``).
+    ``"ours_nosym"``, ``"ours_cont"``, ``"dnp"`` or ``"r2n2"``.
     """
     from .methods import METHODS
 
@@ -234,7 +233,7 @@ def load_pretrained(name: str, device: str | torch.device = "cpu") -> torch.nn.M
         raise ValueError(f"unknown pretrained model {name!r}; choose one of {sorted(METHODS)}")
     path = checkpoint_dir() / f"{name}.pt"
     if not path.exists():
-        have = sorted(p.stem for p in checkpoint_dir().glob("*.pt"))
+        have = sorted(p.stem for p in checkpoint_dir().glob("*.pt") if p.stem in METHODS)
         raise FileNotFoundError(f"no shipped checkpoint {name!r} (have: {have}); train one with "
                                 f"{train_command(name)}")
     return load_checkpoint(path, device)[0]
@@ -249,11 +248,20 @@ def train_command(method: str, out: str = "data_small/checkpoints") -> str:
     return f"python -m mva_tutorial.train --method {method} --config reduced --out {out}"
 
 
-def save_resume(path: str | os.PathLike, model: nn.Module, states: dict, step: int) -> Path:
-    """Write ``model``, ``states`` (name -> optimiser or scheduler) and ``step`` to ``path``."""
+def save_resume(path: str | os.PathLike, model: nn.Module, states: dict, step: int,
+                seconds: float = 0.0) -> Path:
+    """Write ``model``, ``states`` (name -> optimiser or scheduler), ``step`` and ``seconds``
+    (the run's wall time so far, over all its pieces) to ``path``."""
     return atomic_torch_save({"model": model.state_dict(), "step": int(step),
-                              "model_config": model.config.to_dict(),
+                              "seconds": float(seconds), "model_config": model.config.to_dict(),
                               **{k: v.state_dict() for k, v in states.items()}}, path)
+
+
+def resume_seconds(path: str | os.PathLike) -> float:
+    """The wall time a resume file's run had spent when it was written (0 for a file that
+    does not record it)."""
+    state = torch.load(Path(path), map_location="cpu", weights_only=True)
+    return float(state.get("seconds", 0.0))
 
 
 def load_resume(path: str | os.PathLike, model: nn.Module, states: dict, device,
@@ -270,8 +278,11 @@ def load_resume(path: str | os.PathLike, model: nn.Module, states: dict, device,
     changed = sorted(k for k in set(saved or {}) | set(now) if k != "threshold"
                      and (saved or now).get(k) != now.get(k))
     if changed:
-        raise ValueError(f"{path} was written for another model config (differs in {changed}); "
-                         "delete it or pick another --out")
+        hint = (" (a resume file without an occlusion field comes from a run of the 'local' "
+                "occlusion network, which this package no longer trains by default)"
+                if "occlusion" in changed and "occlusion" not in (saved or {}) else "")
+        raise ValueError(f"{path} was written for another model config (differs in {changed})"
+                         f"{hint}; delete it or pick another --out")
     try:
         model.load_state_dict(state["model"])
         for name, obj in states.items():
@@ -298,9 +309,9 @@ def run_files(out: str | os.PathLike, method: str) -> dict[str, Path]:
 
 def check_out_folder(out: str | os.PathLike, method: str, resume: bool = False,
                      overwrite: bool = False) -> None:
-    """``FileExistsError`` when ``out`` already holds a run of ``method`` (its checkpoint, log or
-    resume file) and neither ``resume`` (continue it) nor ``overwrite`` (replace it) is given:
-    a new run never silently replaces a trained checkpoint or its log."""
+    """``FileExistsError`` when ``out`` already holds a run of ``method`` (its checkpoint, log,
+    resume or best-state file) and neither ``resume`` (continue it) nor ``overwrite`` (replace
+    it) is given: a new run never silently replaces a trained checkpoint or its log."""
     if resume and overwrite:
         raise ValueError("--resume continues the run in --out and --overwrite replaces it; "
                          "give one of them")

@@ -64,9 +64,9 @@ class Preset:
     val_every: int
     val_objects: int
     lr: float
-    # method -> (pretrain_steps, steps) where a method's budget differs from the fields above
-    method_steps: Mapping[str, tuple[int, int]] = dataclasses.field(
-        default_factory=lambda: types.MappingProxyType({}))
+    # ((method, (pretrain_steps, steps)), ...) where a method's budget differs from the fields
+    # above (a tuple, so that a Preset stays hashable)
+    method_steps: tuple[tuple[str, tuple[int, int]], ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -83,7 +83,10 @@ class Preset:
         lr = self.lr
         if isinstance(lr, bool) or not isinstance(lr, numbers.Real) or not 0 < lr < math.inf:
             raise ValueError(f"Preset.lr must be a positive finite number, got {lr!r}")
-        for method, counts in self.method_steps.items():
+        if not isinstance(self.method_steps, tuple):
+            raise ValueError("Preset.method_steps must be a tuple of (method, (pretrain_steps, "
+                             f"steps)) pairs, got {self.method_steps!r}")
+        for method, counts in self.method_steps:
             ok = isinstance(counts, tuple) and len(counts) == 2
             if not ok:
                 raise ValueError(f"Preset.method_steps[{method!r}] must be (pretrain_steps, "
@@ -100,13 +103,13 @@ class Preset:
         >>> preset("tiny").steps_of("r2n2")
         (10, 20)
         """
-        return self.method_steps.get(method, (self.pretrain_steps, self.steps))
+        return dict(self.method_steps).get(method, (self.pretrain_steps, self.steps))
 
 
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
-                      val_objects=65, lr=1e-3, method_steps=BUDGET_STEPS),
+                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items())),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
                    batch_size=2, val_every=10, val_objects=8, lr=1e-3),
 }

@@ -13,6 +13,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from .methods import method_spec
 from .pretrained import read_checkpoint, run_files
 
 __all__ = ["run_record", "run_records", "records_markdown"]
@@ -34,27 +35,31 @@ def run_record(checkpoint: str | os.PathLike) -> dict:
     """The training protocol of one checkpoint: ``method``, ``train_views`` (``"4"`` or
     ``"1-5"``), ``n_novel``, ``warmup_steps``, ``joint_steps``, ``step`` (the checkpoint's:
     the selected one where the run selected), ``occlusion``, ``cpu`` (the CPU capability the
-    log records, ``"?"`` where it records none), ``minutes`` (the log's wall time, None without
-    a log) and ``selected`` (``{stage: step}`` of the log's ``selected`` events).
+    log's start records, joined by ``+`` over a resumed run's pieces, ``"?"`` where it records
+    none), ``minutes`` (the log's wall time over all pieces, None without a log) and
+    ``selected`` (``{stage: step}`` of the log's ``selected`` events).
     """
     path = Path(checkpoint)
     ckpt = read_checkpoint(path)
     cfg, model_cfg = ckpt.get("train_config") or {}, ckpt.get("model_config") or {}
     method = ckpt["method"]
     log = _read_log(run_files(path.parent, method)["log"])
-    start = next((r for r in log if r.get("event") in ("start", "resume")), {})
     done = next((r for r in reversed(log) if r.get("event") == "done"), {})
     lo, hi = cfg.get("train_views", (None, None))
-    has_warmup = start.get("warmup_steps", cfg.get("pretrain_steps", 0))
+    # the counts from the checkpoint's train_config alone (the run's last piece); a method
+    # without a warm-up stage (3D-R2N2) has none whatever pretrain_steps says
+    warm = cfg.get("pretrain_steps", 0) if method_spec(method).warmup_class is not None else 0
+    pieces = [r for r in log if r.get("event") in ("start", "resume")]
+    cpus = list(dict.fromkeys(r.get("cpu_capability", "?") for r in pieces)) or ["?"]
     return {
         "method": method,
         "train_views": "?" if lo is None else (f"{lo}" if lo == hi else f"{lo}-{hi}"),
         "n_novel": cfg.get("n_novel"),
-        "warmup_steps": int(has_warmup or 0),
+        "warmup_steps": int(warm or 0),
         "joint_steps": cfg.get("steps"),
         "step": ckpt.get("step"),
         "occlusion": model_cfg.get("occlusion", "local"),  # written before the field: local
-        "cpu": start.get("cpu_capability", "?"),
+        "cpu": "+".join(cpus),
         "minutes": None if "seconds" not in done else round(done["seconds"] / 60, 1),
         "selected": {r["selected_stage"]: r["step"] for r in log
                      if r.get("event") == "selected"},

@@ -34,7 +34,7 @@ from .methods import (
     warmup_loss,
 )
 from .paths import source_commit
-from .pretrained import check_out_folder, load_resume, run_files, save_resume
+from .pretrained import check_out_folder, load_resume, resume_seconds, run_files, save_resume
 from .run_config import TrainConfig, check_train_views, cosine_schedule, preset
 from .selection import BestState
 from .version import __version__
@@ -124,9 +124,16 @@ class RunState:
     view_rng: torch.Generator
     tuners: dict  # warm-up stage (True) / joint stage (False) -> ThreadTuner or None
     best: BestState  # the best validated state of the stage in progress (cfg.select)
+    seconds_before: float  # wall time of the run's earlier pieces (a resumed run's)
     t0: float
     stage_t0: float
     stage_step0: int
+    selected_step: int | None = None  # the step of the last state the selection restored
+
+    def seconds(self) -> float:
+        """The run's wall time so far, over all its pieces (a resumed run counts the earlier
+        ones, which its resume file records)."""
+        return self.seconds_before + time.time() - self.t0
 
     @property
     def log_path(self) -> Path:
@@ -141,7 +148,7 @@ class RunState:
 
     def save_last(self) -> None:
         """Write the resume file ``<method>_last.pt`` at the current step."""
-        save_resume(self.files["last"], self.model, self.states, self.step)
+        save_resume(self.files["last"], self.model, self.states, self.step, self.seconds())
 
 
 def _model_options(cfg: TrainConfig, spec) -> dict:
@@ -222,8 +229,10 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     states = {"optimizer": opt, "scheduler": sched}
     if warm is not None:
         states.update(warm_optimizer=warm_opt, warm_scheduler=warm_sched)
+    seconds_before = 0.0
     if resume and last.exists():
         step = load_resume(last, model, states, dev, f"{cfg.method} run of --config {cfg.config}")
+        seconds_before = resume_seconds(last)
         # fresh draws after a resume: the batch order, the random views of the dataset (the
         # global generator) and the number of views per step would otherwise repeat the
         # first steps' draws
@@ -234,8 +243,10 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     elif rank == 0 and log_path.exists():
         log_path.unlink()  # --overwrite: the unfinished log of the run it replaces
     best = BestState(files["best"])
-    if step == 0 and rank == 0:
-        best.clear()  # a run from step 0 selects among its own states only
+    if rank == 0 and (step == 0 or (best.latest_step() or 0) > step):
+        # a run from step 0 selects among its own states only, and a resumed one never among
+        # states of steps it will train again (written after its resume file)
+        best.clear()
     # one module for both stages, so that one DistributedDataParallel reducer serves both
     # (the warm-up leaves the 3D parameters unused, hence find_unused_parameters)
     stages = Stages(training_loss(cfg.method, model), warm)
@@ -255,7 +266,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         view_rng=torch.Generator().manual_seed(cfg.seed + 1 + step),  # the same on every rank
         # the fast path's thread count that measures fastest, one tuner per stage on the CPU
         tuners={w: ThreadTuner() if dev.type == "cpu" else None for w in (True, False)},
-        best=best, t0=t0, stage_t0=t0, stage_step0=step)
+        best=best, seconds_before=seconds_before, t0=t0, stage_t0=t0, stage_step0=step)
     # a resumed run says so: its log may repeat the steps after the checkpoint
     state.log({"event": "start" if step == 0 else "resume", "step": step,
                "config": dataclasses.asdict(cfg), "version": __version__,

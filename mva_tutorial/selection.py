@@ -24,15 +24,20 @@ __all__ = ["BestState", "joint_score", "warmup_score"]
 STAGES = ("warmup", "joint")
 
 
-def warmup_score(record: dict[str, float]) -> float:
-    """The warm-up's selection score (lower is better): the sum of its validated terms.
+def warmup_score(record: dict[str, float], weights: dict[str, float] | None = None) -> float:
+    """The warm-up's selection score (lower is better): the sum of its validated terms
+    ``val_<term>``, each with the loss weight of ``<term>`` (1 without ``weights``), as the
+    warm-up trains on them.
 
     >>> warmup_score({"val_depth": 0.1, "val_pose": 0.4})
     0.5
+    >>> warmup_score({"val_depth": 0.25, "val_pose": 0.5}, {"depth": 2.0, "pose": 1.0})
+    1.0
     """
     if not record:
         raise ValueError("warmup_score needs at least one validated term")
-    return float(sum(record.values()))
+    weights = weights or {}
+    return float(sum(weights.get(k.removeprefix("val_"), 1.0) * v for k, v in record.items()))
 
 
 def joint_score(record: dict[str, float]) -> float:
@@ -69,9 +74,10 @@ class BestState:
         try:
             return torch.load(self.path, map_location="cpu", weights_only=True)
         except Exception as e:  # noqa: BLE001 - re-raised with the reason
+            first = (str(e).strip().splitlines() or [""])[0][:200]
             raise ValueError(f"{self.path} is not a readable best-state file "
-                             f"({type(e).__name__}: {e}); delete it, or run with --overwrite "
-                             "to start again") from e
+                             f"({type(e).__name__}: {first}); delete it (the run then selects "
+                             "among the states it validates from now on)") from e
 
     def _held(self, stage: str) -> dict | None:
         if stage not in STAGES:
@@ -92,6 +98,12 @@ class BestState:
         atomic_write(self.path, lambda tmp: torch.save(payload, tmp))
         return True
 
+    def latest_step(self) -> int | None:
+        """The step of the state the file holds, whichever stage (None: no file). Reading it
+        also checks the file: a damaged one is a ``ValueError`` here, at the start of a run."""
+        held = self._read()
+        return None if held is None else int(held["step"])
+
     def step(self, stage: str) -> int | None:
         """The step of the stage's best state, or None when the stage has none yet."""
         held = self._held(stage)
@@ -104,7 +116,12 @@ class BestState:
         if held is None:
             return None
         device = next(model.parameters()).device
-        model.load_state_dict({k: v.to(device) for k, v in held["state_dict"].items()})
+        try:
+            model.load_state_dict({k: v.to(device) for k, v in held["state_dict"].items()})
+        except RuntimeError as e:
+            detail = "; ".join(x.strip() for x in str(e).splitlines()[:3] if x.strip())
+            raise ValueError(f"{self.path} holds another model's weights ({detail[:300]}); "
+                             "delete it") from e
         return int(held["step"])
 
     def clear(self) -> None:

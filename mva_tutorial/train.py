@@ -13,13 +13,16 @@ Two stages: ``--pretrain-steps`` warm-up steps of the per-pixel networks alone o
 terms (ours: f_theta on L_c + L_s; DnP: depth and pose; 3D-R2N2 has none), with their own Adam
 and cosine decay, then ``--steps`` joint steps of everything. Log records carry their
 ``stage``; the warm-up is validated on the same terms (``val_coord``, ...), the joint stage on
-IoU and L1. A checkpoint's ``step`` counts both stages.
+IoU and L1. A checkpoint's ``step`` counts both stages; it is the selected step (the best
+validation IoU) unless ``--no-select``.
 
 Writes into ``--out``: ``<method>.pt`` (the shippable checkpoint: float16 weights, config,
 step, package version, dataset manifest hash, the validation-chosen threshold),
-``<method>_last.pt`` (float32 weights and optimiser, for ``--resume``) and
-``<method>_log.jsonl`` (one JSON object per logged step and per validation; while the run is in
-progress it is ``<method>_log.running.jsonl``, so the log of the run it replaces stays whole).
+``<method>_last.pt`` (float32 weights and optimiser, for ``--resume``), ``<method>_best.pt``
+(the best validated state of the stage in progress: the checkpoint selection,
+:mod:`mva_tutorial.selection`) and ``<method>_log.jsonl`` (one JSON object per logged step
+and per validation; while the run is in progress it is ``<method>_log.running.jsonl``, so the
+log of the run it replaces stays whole).
 An ``--out`` that already holds a run of the method is refused unless ``--resume`` or
 ``--overwrite`` is given.
 
@@ -101,7 +104,9 @@ def _train_step(state: RunState, warming: bool) -> tuple[torch.Tensor, dict]:
 def _validate_step(state: RunState, warming: bool, bar) -> None:
     """The validation after ``state.step``, when one is due: the warm-up terms every
     ``4 * val_every`` warm-up steps and at its end, IoU and L1 every ``val_every`` joint steps
-    and at the last; each logged and followed by the resume file (rank 0)."""
+    and at the last; each logged, offered to the checkpoint selection (``cfg.select``: the
+    best-state file) and followed by the resume file (rank 0). At the warm-up's end its best
+    validated state is restored (every rank)."""
     cfg, step = state.cfg, state.step
     warm_end = warming and step == state.n_warm
     if warming and (step % (4 * cfg.val_every) == 0 or warm_end):
@@ -110,13 +115,12 @@ def _validate_step(state: RunState, warming: bool, bar) -> None:
             state.log({"step": step, **v})
             bar.write(f"warm-up step {step}: " + "  ".join(f"{n} {x:.4f}" for n, x in v.items()))
             if cfg.select:
-                state.best.offer("warmup", step, warmup_score(v), state.model)
+                state.best.offer("warmup", step, warmup_score(v, cfg.weights), state.model)
             if warm_end:
                 _select(state, "warmup")  # before the resume file, which then holds it
             state.save_last()
             if warm_end:
-                state.log({"event": "warmup_done", "step": step,
-                           "seconds": time.time() - state.t0})
+                state.log({"event": "warmup_done", "step": step, "seconds": state.seconds()})
     elif not warming and ((step - state.n_warm) % cfg.val_every == 0 or step == state.total):
         if state.rank == 0:
             v = validate(state.model, state.val_set, state.dev, cfg.val_objects)
@@ -140,6 +144,7 @@ def _select(state: RunState, stage: str) -> None:
         return
     step = state.best.restore(stage, state.model)
     if step is not None:
+        state.selected_step = step
         state.log({"event": "selected", "selected_stage": stage, "step": step})
 
 
@@ -185,9 +190,9 @@ def finish_run(state: RunState, dump_params: bool = False) -> Path:
         if tuner is not None and cfg.fast:
             tuner.restore()
     if state.step > state.n_warm:  # a joint stage ran: its best validated state (cfg.select)
+        state.selected_step = None  # the warm-up's selection is not the checkpoint's step
         _select(state, "joint")
-    saved_step = (state.best.step("joint") if cfg.select and state.step > state.n_warm
-                  else None)
+    saved_step = state.selected_step  # None: the last state (no selection, or none held)
     out = state.files["checkpoint"].parent
     if dump_params:
         torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()},
@@ -204,7 +209,7 @@ def finish_run(state: RunState, dump_params: bool = False) -> Path:
         save_checkpoint(model, ckpt, method=cfg.method,
                         step=state.step if saved_step is None else saved_step, train_config=cfg,
                         manifest_hash=data.manifest_hash(state.train_set.root, "train"))
-        state.log({"event": "done", "seconds": time.time() - state.t0, "checkpoint": ckpt.name})
+        state.log({"event": "done", "seconds": state.seconds(), "checkpoint": ckpt.name})
         os.replace(state.log_path, state.files["log"])  # complete: its log replaces the old one
     if state.world > 1:
         dist.barrier()

@@ -17,7 +17,9 @@ from mva_tutorial.pretrained import (
     upgrade_checkpoint,
 )
 
-SHIPPED = sorted(p for p in checkpoint_dir().glob("*.pt") if not p.stem.endswith("_last"))
+# the shipped checkpoints: not a run's resume or best-state file (git-ignored, not shipped)
+SHIPPED = sorted(p for p in checkpoint_dir().glob("*.pt")
+                 if not p.stem.endswith(("_last", "_best")))
 
 
 @pytest.fixture()
@@ -163,3 +165,18 @@ def test_a_resume_file_round_trips_and_refuses_another_config(tmp_path):
     other = build_model("ours_nosym", "tiny")
     with pytest.raises(ValueError, match="another model config"):
         load_resume(path, other, {}, "cpu", "run")
+
+
+def test_a_checkpoint_without_an_occlusion_field_loads_as_local(tmp_path):
+    """Checkpoints written before the occlusion field hold the "local" occlusion network."""
+    from mva_tutorial.pretrained import DIGEST_KEY, checkpoint_digest
+
+    model = build_model("ours", "tiny", occlusion="local")
+    path = save_checkpoint(model, tmp_path / "ours.pt", "ours", 1)
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    del ckpt["model_config"]["occlusion"]
+    ckpt[DIGEST_KEY] = checkpoint_digest(ckpt)
+    torch.save(ckpt, path)
+    loaded, _ = load_checkpoint(path)
+    assert loaded.config.occlusion == "local" and len(loaded.renderer.score_net.context) == 0
+    assert build_model("ours", "tiny").config.occlusion == "ray"  # the default

@@ -130,3 +130,12 @@ def test_a_new_preset_is_accepted_where_a_name_is():
                val_objects=1, lr=0.5)
     assert preset(p) is p and dataset_config(p) is data.CONFIGS["tiny"]
     assert TrainConfig.from_preset(p).config == "unit"
+
+
+def test_presets_are_hashable_and_carry_the_equal_budgets():
+    from mva_tutorial.run_config import BUDGET_STEPS, PRESETS
+
+    assert len({PRESETS["reduced"], PRESETS["tiny"]}) == 2
+    assert {m: PRESETS["reduced"].steps_of(m) for m in BUDGET_STEPS} == dict(BUDGET_STEPS)
+    assert PRESETS["reduced"].steps_of("ours") == (PRESETS["reduced"].pretrain_steps,
+                                                   PRESETS["reduced"].steps)

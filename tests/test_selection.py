@@ -85,3 +85,37 @@ def test_no_select_keeps_the_last_state(tmp_path):
     ckpt, log = _run(tmp_path, select=False)
     assert not any(r.get("event") == "selected" for r in log)
     assert torch.load(ckpt, map_location="cpu", weights_only=False)["step"] == 14
+
+
+def test_a_warmup_only_run_saves_the_selected_warmup_step(tmp_path):
+    cfg = TrainConfig(method="dnp", config="tiny", steps=0, pretrain_steps=8, batch_size=2,
+                      val_every=1, val_objects=4)  # warm-up validated at steps 4 and 8
+    ckpt = train(cfg, tmp_path)
+    log = [json.loads(line) for line in (tmp_path / "dnp_log.jsonl").read_text().splitlines()]
+    selected = [r["step"] for r in log if r.get("event") == "selected"]
+    assert len(selected) == 1
+    assert torch.load(ckpt, map_location="cpu", weights_only=False)["step"] == selected[0]
+
+
+def test_a_resume_forgets_a_best_state_of_steps_it_trains_again(tmp_path):
+    """A best state written after the resume file (a crash between the two) is dropped."""
+    from mva_tutorial.run_state import setup_run
+
+    cfg = TrainConfig(method="ours", config="tiny", steps=2, pretrain_steps=2, batch_size=2,
+                      val_every=1, val_objects=4)
+    train(cfg, tmp_path)
+    torch.save({"stage": "joint", "step": 99, "score": -1.0, "state_dict": {}},
+               tmp_path / "ours_best.pt")
+    state = setup_run(cfg, tmp_path, resume=True)  # the resume file is at step 4
+    assert state.step == 4 and not (tmp_path / "ours_best.pt").exists()
+
+
+def test_a_damaged_best_file_is_reported_when_the_run_resumes(tmp_path):
+    from mva_tutorial.run_state import setup_run
+
+    cfg = TrainConfig(method="ours", config="tiny", steps=1, pretrain_steps=0, batch_size=2,
+                      val_every=1, val_objects=4)
+    train(cfg, tmp_path)
+    (tmp_path / "ours_best.pt").write_bytes(b"garbage")
+    with pytest.raises(ValueError, match="(?s)not a readable best-state file.*delete it"):
+        setup_run(cfg, tmp_path, resume=True)
