@@ -55,7 +55,7 @@ __all__ = ["THRESHOLDS", "DEFAULT_METHODS", "DEFAULT_VIEWS",
            "occupancy_probs", "per_category", "reproduce_tables", "subset_indices",
            "train_command"]
 
-DEFAULT_METHODS = ("ours", "ours_nosym", "dnp", "r2n2")
+DEFAULT_METHODS = ("ours", "ours_nosym", "ours_cont", "dnp", "r2n2")
 
 
 

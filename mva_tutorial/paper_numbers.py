@@ -29,7 +29,8 @@ PAPER_SOURCE = "https://arxiv.org/abs/2007.10300"
 
 NOTE = ("paper numbers: Tables 1 and 2 of the paper, on ShapeNet with 224 x 224 images and "
         "4 input views; the package's own are on procedural shapes at reduced scale "
-        "(64 x 64 images, 32^3 voxels), so the two sets share a protocol, not a dataset.")
+        "(64 x 64 images, 32^3 voxels), so the two sets share a protocol, not a dataset. "
+        "ours_cont (rot_cont_z only) is this package's ablation and has no row in the paper.")
 
 #: Tables 1 and 2 of the paper, every figure as printed (IoU and L1 both x 100).
 PAPER_TABLES = """\
