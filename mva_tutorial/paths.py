@@ -66,3 +66,18 @@ def source_commit() -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return head.stdout.strip() + ("-dirty" if dirty else "")
+
+
+def shown_path(path: str | os.PathLike | None) -> str:
+    """``path`` as the results files print it: relative to :data:`REPO_ROOT` when inside the
+    package's checkout (no machine's absolute path in a shipped table), else as given.
+
+    >>> shown_path(REPO_ROOT / "data_small" / "checkpoints")
+    'data_small/checkpoints'
+    """
+    if path is None:
+        return "-"
+    try:
+        return Path(path).resolve().relative_to(REPO_ROOT.resolve()).as_posix()
+    except ValueError:
+        return str(path)

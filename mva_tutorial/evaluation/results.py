@@ -13,6 +13,7 @@ from .. import tables as T
 from .._validate import atomic_write_text
 from ..ablation import ablation_markdown, symmetry_ablation
 from ..paper_numbers import NOTE, PAPER_IOU, PAPER_L1
+from ..paths import shown_path
 from ..pretrained import train_command
 from ..run_records import records_markdown
 
@@ -62,8 +63,8 @@ class EvaluationResults:
 
     def notes(self) -> list[str]:
         """The notes under the tables: how to train each missing method, the thresholds."""
-        notes = [f"{m}: no checkpoint in {self.checkpoints} (train it with: {train_command(m)})"
-                 for m in self.missing]
+        notes = [f"{m}: no checkpoint in {shown_path(self.checkpoints)} (train it with: "
+                 f"{train_command(m)})" for m in self.missing]
         return notes + [THRESHOLD_NOTE, NOTE]
 
     def title(self) -> str:
