@@ -113,12 +113,18 @@ def _view_claims(t: dict) -> list[Claim]:
                                             if (m, k, "mean") in t) for k in views}
     out.append(Claim(f1, STATED, "lead over the best other method: " + ", ".join(
         f"{k}: {lead[k] * 100:+.1f}" for k in views) + " points", min(lead.values()) > 0))
-    curves = {m: [t[(m, k, "mean")] for k in views if (m, k, "mean") in t]
+    curves = {m: [(k, t[(m, k, "mean")]) for k in views if (m, k, "mean") in t]
               for m in ("ours", *others)}
-    rising = {m: all(b >= a for a, b in zip(c, c[1:])) for m, c in curves.items()}
-    out.append(Claim(f2, STATED, ", ".join(
-        f"{m} {'rises' if r else 'does not rise'} ({curves[m][0]:.3f} -> {curves[m][-1]:.3f})"
-        for m, r in rising.items()), all(rising.values())))
+
+    def curve_text(m: str) -> str:
+        c = curves[m]
+        drops = [f"falls from {k} to {k2} views ({a:.3f} -> {b:.3f})"
+                 for (k, a), (k2, b) in zip(c, c[1:]) if b < a]
+        return (f"{m} {c[0][1]:.3f} -> {c[-1][1]:.3f}, "
+                + (" and ".join(drops) if drops else "rising at every step"))
+
+    rising = [all(b >= a for (_, a), (_, b) in zip(c, c[1:])) for c in curves.values()]
+    out.append(Claim(f2, STATED, "; ".join(curve_text(m) for m in curves), all(rising)))
     base = [m for m in BASELINES if all((m, k, "mean") in t for k in views)]
     if not base:
         out.append(Claim(f3, STATED, "no baseline evaluated", None))

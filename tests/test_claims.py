@@ -61,3 +61,12 @@ def test_missing_methods_are_not_measured(present):
     assert _by(claims, "symmetry helps").holds is None
     assert _by(claims, "IoU ranking").holds is None or "of the methods" in _by(
         claims, "IoU ranking").measured
+
+
+def test_a_curve_that_falls_names_where():
+    iou = _rows({"ours": {1: 0.36, 4: 0.59, 5: 0.58}, "ours_nosym": {1: 0.46, 4: 0.51, 5: 0.52},
+                 "dnp": {1: 0.37, 4: 0.43, 5: 0.44}, "r2n2": {1: 0.41, 4: 0.49, 5: 0.49}})
+    claim = _by(paper_claims(iou, []), "every method improves")
+    assert claim.holds is False
+    assert "ours 0.360 -> 0.580, falls from 4 to 5 views (0.590 -> 0.580)" in claim.measured
+    assert "dnp 0.370 -> 0.440, rising at every step" in claim.measured
