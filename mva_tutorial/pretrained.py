@@ -279,7 +279,7 @@ def load_resume(path: str | os.PathLike, model: nn.Module, states: dict, device,
                      and (saved or now).get(k) != now.get(k))
     if changed:
         hint = (" (a resume file without an occlusion field comes from a run of the 'local' "
-                "occlusion network, which this package no longer trains by default)"
+                "occlusion network, not the default 'ray' one)"
                 if "occlusion" in changed and "occlusion" not in (saved or {}) else "")
         raise ValueError(f"{path} was written for another model config (differs in {changed})"
                          f"{hint}; delete it or pick another --out")
