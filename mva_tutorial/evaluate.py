@@ -11,7 +11,7 @@ the paper) of the 5 rendered novel views; PSNR and SSIM come from scikit-image. 
 categories and ``mean``), ``order_sensitivity.csv`` (the same objects with shuffled view
 orders), ``tables.md`` (the paper's Tables 1 and 2 with its own numbers beside ours, the means
 against the number of views) and ``iou_vs_views.png``, ``l1_vs_views.png`` (the paper's
-Figure 5). A method without a checkpoint is skipped with one line saying how to train it; its
+Figure 4). A method without a checkpoint is skipped with one line saying how to train it; its
 table rows show ``-``. ``--checkpoints DIR`` and ``--config tiny`` evaluate other checkpoints
 on the data of another preset (the tests do; ``--config`` names the presets of
 ``python -m mva_tutorial.train``: ``reduced``, its alias ``small``, and ``tiny``);

@@ -7,7 +7,7 @@ once, as the paper does). :func:`metric_rows` turns evaluation results into rows
 ``results/l1.csv`` (columns ``method,views,category,iou`` and ``method,views,category,l1x100``),
 :func:`markdown_table` prints Table 1 or Table 2 of the paper (13 categories + mean, one row per
 method, the paper's own numbers on the row below ours) and :func:`plot_view_curves` draws the
-mean against the number of views (the paper's Figure 5).
+mean against the number of views (the paper's Figure 4).
 """
 
 from __future__ import annotations
@@ -138,7 +138,7 @@ def mean_by_views(rows: Iterable[Row], method: str) -> dict[int, float]:
 
 def plot_view_curves(rows: Iterable[Row], ylabel: str, ax=None, title: str | None = None):
     """The mean over categories against the number of views, one line per method (the paper's
-    Figure 5). Returns the axis."""
+    Figure 4). Returns the axis."""
     import matplotlib.pyplot as plt
 
     rows = list(rows)
