@@ -125,7 +125,8 @@ def _view_claims(t: dict) -> list[Claim]:
 
     rising = [all(b >= a for (_, a), (_, b) in zip(c, c[1:])) for c in curves.values()]
     out.append(Claim(f2, STATED, "; ".join(curve_text(m) for m in curves), all(rising)))
-    base = [m for m in BASELINES if all((m, k, "mean") in t for k in views)]
+    # the paper's baselines include ours without symmetry (section 4, "Baselines" c)
+    base = [m for m in others if all((m, k, "mean") in t for k in views)]
     if not base:
         out.append(Claim(f3, STATED, "no baseline evaluated", None))
         return out

@@ -51,7 +51,7 @@ def test_gains_larger_with_fewer_views_can_fail():
     iou = _rows({"ours": {1: 0.50, 4: 0.70}, "ours_nosym": {1: 0.49, 4: 0.60},
                  "dnp": {1: 0.49, 4: 0.55}, "r2n2": {1: 0.48, 4: 0.50}})
     claim = _by(paper_claims(iou, []), "fewer views")
-    assert claim.holds is False and "+1.0 points with 1 view, +15.0 with 4" in claim.measured
+    assert claim.holds is False and "+1.0 points with 1 view, +10.0 with 4" in claim.measured
 
 
 @pytest.mark.parametrize("present", [("ours",), ("dnp", "r2n2")])
