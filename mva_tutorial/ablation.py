@@ -4,8 +4,10 @@ Three methods differ only in the symmetry types f_theta predicts (:mod:`mva_tuto
 ``ours_nosym`` (identity only: a point per pixel), ``ours_cont`` (the single type
 ``rot_cont_z``: a ring about z per pixel) and ``ours`` (the paper's five types and their
 probabilities). With all three evaluated, ``ours_cont - ours_nosym`` is what splatting every
-pixel as a ring gives, and ``ours - ours_cont`` what choosing among the types adds on top: the
-paper's inference of each object's symmetry (section 3.1) is credited only with the second.
+pixel as a ring gives, and ``ours - ours_cont`` what the five types add on top: their choice
+per pixel and whatever training the other types' heads does to the shared network. Only where
+ours' probability really moves between types (``analysis.type_shares``) is that second step the
+paper's inference of each object's symmetry (section 3.1).
 
 >>> rows = [("ours_nosym", 4, "mean", 0.50), ("ours_cont", 4, "mean", 0.56),
 ...         ("ours", 4, "mean", 0.57)]
@@ -69,5 +71,7 @@ def ablation_markdown(records: Sequence[dict], views: int = 4) -> str:
         lines.append("")
         lines.append(f"Of ours' {total:+.1f} IoU points over identity-only lifting, "
                      f"{ring:+.1f} come with the ring alone (`ours_cont`) and "
-                     f"{total - ring:+.1f} with choosing among the five types.")
+                     f"{total - ring:+.1f} with the five types (their choice per pixel and "
+                     "what training the other types' heads changes; the type shares say "
+                     "whether the probability moves between types at all).")
     return "\n".join(lines)

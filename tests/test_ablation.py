@@ -14,7 +14,7 @@ def test_the_gain_splits_into_the_ring_and_the_choice_of_types():
     md = ablation_markdown(recs)
     assert "| ours_cont | rot_cont_z only" in md and "| 0.545 | 2.40 | +4.5 |" in md
     assert "+7.0 IoU points" in md and "+4.5 come with the ring alone" in md
-    assert "+2.5 with choosing among the five types" in md
+    assert "+2.5 with the five types (their choice per pixel" in md
 
 
 def test_missing_methods_and_other_view_counts():
