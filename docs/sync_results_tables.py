@@ -56,13 +56,14 @@ def synced(results_md: str, tables_md: str) -> tuple[str, list[str]]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--check", action="store_true", help="only report whether it is in date")
+    ap.add_argument("--check", action="store_true", help="change nothing; exit 1 if out of date")
     args = ap.parse_args()
     results = DOCS / "results.md"
-    text, left = synced(results.read_text(), (DOCS / "results" / "tables.md").read_text())
+    page = results.read_text()
+    text, left = synced(page, (DOCS / "results" / "tables.md").read_text())
     for head in left:
         print(f"left alone (no single matching table in results/tables.md): {head[:70]}")
-    if text == results.read_text():
+    if text == page:
         print("docs/results.md is up to date")
         return 0
     if args.check:

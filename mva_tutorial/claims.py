@@ -115,16 +115,12 @@ def _view_claims(t: dict) -> list[Claim]:
         f"{k}: {lead[k] * 100:+.1f}" for k in views) + " points", min(lead.values()) > 0))
     curves = {m: [(k, t[(m, k, "mean")]) for k in views if (m, k, "mean") in t]
               for m in ("ours", *others)}
-
-    def curve_text(m: str) -> str:
-        c = curves[m]
-        drops = [f"falls from {k} to {k2} views ({a:.3f} -> {b:.3f})"
-                 for (k, a), (k2, b) in zip(c, c[1:]) if b < a]
-        return (f"{m} {c[0][1]:.3f} -> {c[-1][1]:.3f}, "
-                + (" and ".join(drops) if drops else "rising at every step"))
-
-    rising = [all(b >= a for (_, a), (_, b) in zip(c, c[1:])) for c in curves.values()]
-    out.append(Claim(f2, STATED, "; ".join(curve_text(m) for m in curves), all(rising)))
+    drops = {m: [f"falls from {k} to {k2} views ({a:.3f} -> {b:.3f})"
+                 for (k, a), (k2, b) in zip(c, c[1:]) if b < a] for m, c in curves.items()}
+    out.append(Claim(f2, STATED, "; ".join(
+        f"{m} {c[0][1]:.3f} -> {c[-1][1]:.3f}, " + (" and ".join(drops[m]) or
+                                                    "rising at every step")
+        for m, c in curves.items()), not any(drops.values())))
     # the paper's baselines include ours without symmetry (section 4, "Baselines" c)
     base = [m for m in others if all((m, k, "mean") in t for k in views)]
     if not base:
