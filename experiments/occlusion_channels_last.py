@@ -3,8 +3,9 @@ contiguous frustum features against the same features in ``torch.channels_last_3
 
 One evaluation batch's renders: N = 20 frusta of C = 16 channels, 32 depth samples, 32 x 32
 rays, score width 8, inference mode, the threads torch has; the whole network, then each of
-its three parts on its own. A lead for the training-speed and main-job targets, not used by
-the package.
+its three parts on its own. The renderer already hands the occlusion network its frustum
+features in ``channels_last_3d`` (``sample_frustum`` and ``fast.gather_frustum`` both return that
+layout), so this measures what that layout is worth, not a speed-up still to take.
 
     python experiments/occlusion_channels_last.py [REPEATS]  # default 5
 """
