@@ -6,7 +6,9 @@ thread), so :func:`mva_tutorial.evaluate.reproduce_tables` evaluates with one th
 the second core anyway, :func:`evaluate_methods_parallel` splits the objects into
 ``workers`` contiguous parts whose boundaries fall on batch boundaries, evaluates each part
 in its own process (one thread each, spawned, so no OpenMP state is forked) and concatenates
-the per-object lists in the original order. Every batch is the one the serial evaluation
+the per-object lists in the original order. The workers start with glibc's huge-page tunable
+(:func:`mva_tutorial.allocator.large_pages_for_children`), which spares them most of the page
+faults of their large, short-lived tensors. Every batch is the one the serial evaluation
 would build, evaluated by the same code with one thread, so the per-object numbers are those
 of the serial run.
 """
@@ -20,6 +22,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import torch
 
+from ..allocator import large_pages_for_children
 from ..data import MVADataset
 from .scoring import evaluate_methods, format_means
 
@@ -75,8 +78,9 @@ def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence
     t0 = time.time()
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(len(parts), mp_context=ctx) as pool:
-        futures = [pool.submit(_evaluate_part, models, tuple(dataset_args), views, p, device,
-                               batch_size, image_metrics) for p in parts]
+        with large_pages_for_children():  # the workers start at the submits
+            futures = [pool.submit(_evaluate_part, models, tuple(dataset_args), views, p,
+                                   device, batch_size, image_metrics) for p in parts]
         pieces = [f.result() for f in futures]
     results: dict = {}
     for name in models:
