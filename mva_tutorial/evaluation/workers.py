@@ -77,10 +77,9 @@ def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence
     parts = split_batches(indices, batch_size, workers)
     t0 = time.time()
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(len(parts), mp_context=ctx) as pool:
-        with large_pages_for_children():  # the workers start at the submits
-            futures = [pool.submit(_evaluate_part, models, tuple(dataset_args), views, p,
-                                   device, batch_size, image_metrics) for p in parts]
+    with large_pages_for_children(), ProcessPoolExecutor(len(parts), mp_context=ctx) as pool:
+        futures = [pool.submit(_evaluate_part, models, tuple(dataset_args), views, p, device,
+                               batch_size, image_metrics) for p in parts]
         pieces = [f.result() for f in futures]
     results: dict = {}
     for name in models:
