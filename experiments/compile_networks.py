@@ -10,7 +10,7 @@ benchmark's batch (``benchmarks/bench_train_step.py``: 4 objects x 4 views, 64 x
 renderer on, 2 threads, the models' value checks off as on the fast path): one eager, one with
 the variant's submodules compiled in place (``nn.Module.compile(dynamic=False)``, inductor's
 CPU backend, gcc). After the compiled model's first step (timed: the compilation) and two
-untimed steps of each, they take STEPS alternate steps, so that a slow moment of the shared
+untimed steps of each (each model has then taken three), they take STEPS alternate steps, so that a slow moment of the shared
 machine falls on both; it prints both medians and their ratio (eager / compiled), and the
 largest difference of their losses over the timed steps.
 
@@ -77,6 +77,7 @@ def main() -> None:
             t = time.perf_counter()
             step(*compiled, batch)
             first = time.perf_counter() - t
+            step(*eager, batch)  # both models one step on
             for _ in range(2):
                 step(*compiled, batch)
                 step(*eager, batch)
