@@ -9,10 +9,10 @@ Not in the package. For each variant, two models with the same initial weights t
 benchmark's batch (``benchmarks/bench_train_step.py``: 4 objects x 4 views, 64 x 64, 32^3,
 renderer on, 2 threads, the models' value checks off as on the fast path): one eager, one with
 the variant's submodules compiled in place (``nn.Module.compile(dynamic=False)``, inductor's
-CPU backend, gcc). After the compiled model's first step (timed: the compilation) and two
-untimed steps of each (each model has then taken three), they take STEPS alternate steps, so that a slow moment of the shared
-machine falls on both; it prints both medians and their ratio (eager / compiled), and the
-largest difference of their losses over the timed steps.
+CPU backend, gcc). After the compiled model's first step (timed: the compilation) and the
+eager model's, and two untimed steps of each, they take STEPS alternate steps, so that a slow
+moment of the shared machine falls on both; it prints both medians and their ratio
+(eager / compiled), and the largest difference of their losses over the timed steps.
 
 Commit: the last commit that changed this script; ``git log -1 --format=%h --
 experiments/compile_networks.py`` names it, and its checkout gives the package code it runs
