@@ -14,9 +14,8 @@ eager model's, and two untimed steps of each, they take STEPS alternate steps, s
 moment of the shared machine falls on both; it prints both medians and their ratio
 (eager / compiled), and the largest difference of their losses over the timed steps.
 
-Commit: the last commit that changed this script; ``git log -1 --format=%h --
-experiments/compile_networks.py`` names it, and its checkout gives the package code it runs
-with.
+Commit: the first line of the log names the commit it ran at; its checkout gives the package
+code (later commits changed only this docstring).
 """
 
 from __future__ import annotations

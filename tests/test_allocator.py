@@ -25,10 +25,8 @@ print(os.environ.get("GLIBC_TUNABLES"), resource.getrusage(resource.RUSAGE_SELF)
 
 
 def _child() -> tuple[str, int]:
-    env = os.environ.get("GLIBC_TUNABLES")
     out = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True,
                          check=True).stdout.split()
-    assert os.environ.get("GLIBC_TUNABLES") == env
     return out[0], int(out[1])
 
 

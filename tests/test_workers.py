@@ -3,6 +3,8 @@ evaluation's per-object numbers equal to the serial one's."""
 
 from __future__ import annotations
 
+import os
+
 import pytest
 import torch
 
@@ -41,3 +43,39 @@ def test_parallel_evaluation_equals_the_serial_one():
         assert par["ours"][k]["object_id"] == serial["ours"][k]["object_id"]
         for key in ("iou", "l1x100", "psnr", "ssim"):
             assert par["ours"][k][key] == serial["ours"][k][key], key
+
+
+def test_the_workers_start_with_the_huge_page_tunable(monkeypatch):
+    """The pool's processes start (and its tasks are submitted) inside
+    allocator.large_pages_for_children, and the parent's environment comes back."""
+    from concurrent.futures import Future
+
+    from mva_tutorial.allocator import HUGE_PAGES_TUNABLE
+    from mva_tutorial.evaluation import workers
+
+    seen = []
+
+    class RecordingPool:  # stands in for ProcessPoolExecutor: records, runs nothing
+        def __init__(self, *args, **kwargs):
+            seen.append(("start", os.environ.get("GLIBC_TUNABLES")))
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            seen.append(("shutdown", os.environ.get("GLIBC_TUNABLES")))
+
+        def submit(self, fn, models, *args):
+            seen.append(("submit", os.environ.get("GLIBC_TUNABLES")))
+            done = Future()
+            done.set_result({name: {1: {"iou": []}} for name in models})
+            return done
+
+    monkeypatch.delenv("GLIBC_TUNABLES", raising=False)
+    monkeypatch.setattr(workers, "ProcessPoolExecutor", RecordingPool)
+    out = evaluate_methods_parallel({"ours": None}, ("test", 1, 1, "tiny"), [1], range(8),
+                                    workers=2, verbose=False)
+    assert out == {"ours": {1: {"iou": []}}}
+    assert seen == [("start", HUGE_PAGES_TUNABLE), ("submit", HUGE_PAGES_TUNABLE),
+                    ("submit", HUGE_PAGES_TUNABLE), ("shutdown", HUGE_PAGES_TUNABLE)]
+    assert "GLIBC_TUNABLES" not in os.environ
