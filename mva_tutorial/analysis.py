@@ -321,3 +321,11 @@ def _type_summary(lift: dict) -> str:
     top = int(share.argmax())
     return (f"\nclosure error {float(lift['error'].mean()):.3f}, "
             f"{share[top]:.0%} {lift['types'][top]}")
+
+
+if __name__ == "__main__":  # python -m mva_tutorial.analysis types CHECKPOINT
+    import sys
+
+    from .type_report import main
+
+    sys.exit(main())

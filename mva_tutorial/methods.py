@@ -75,16 +75,36 @@ class CoordWarmup(nn.Module):
     Holds only ``model.encoder`` (so DistributedDataParallel synchronises just f_theta) and
     costs about a sixth of a joint step: no splat, no 3D UNet, no renderer. ``train`` runs
     ``pretrain_steps`` of it before the joint steps (README "Training").
+
+    With ``uniform_types`` set (the first part of the type schedule,
+    :data:`~mva_tutorial.run_config.UNIFORM_TYPES`), L_c and L_s see ``P^g = 1 / G`` for every
+    type instead of the network's probabilities: every coordinate head learns at the same
+    weight and the probability head gets no gradient. ``shares`` holds the last forward's
+    mean ``P^g`` over the foreground pixels (the network's own, detached; ``(G,)``), which the
+    training log records.
     """
 
     def __init__(self, model: nn.Module):
         super().__init__()
         self.encoder, self.config = model.encoder, model.config
+        self.uniform_types = False
+        self.shares: torch.Tensor | None = None
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         rgb, mask = batch["rgb"].flatten(0, 1), batch["mask"].flatten(0, 1)
         out = self.encoder(rgb, mask)  # bool or float mask, as UNet2D takes it
-        return _symmetry_terms(self.config, out["coords"], out["probs"], batch)
+        probs = out["probs"]  # (B*K, G, H, W)
+        self.shares = foreground_shares(probs, mask)
+        if self.uniform_types:
+            probs = torch.full_like(probs, 1.0 / probs.shape[1])
+        return _symmetry_terms(self.config, out["coords"], probs, batch)
+
+
+def foreground_shares(probs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean ``P^g`` over the foreground pixels: ``probs (N, G, H, W)``, ``mask (N, 1, H, W)``
+    -> ``(G,)``, detached (zeros when no pixel is foreground)."""
+    m = mask.to(probs.dtype)  # (N, 1, H, W)
+    return ((probs.detach() * m).sum((0, 2, 3)) / m.sum().clamp_min(1.0))
 
 
 class DnPLoss(TrainingLoss):

@@ -37,7 +37,30 @@ priced by each method's own seconds per step (``python benchmarks/bench_budget.p
 prints this table; the figures and the CPU are in docs/performance.md): a method with cheaper
 steps gets more of them. 3D-R2N2 has no warm-up stage."""
 
+UNIFORM_TYPES = 0.6
+"""The share of the warm-up with f_theta's type probabilities held uniform, in the presets.
+
+The type schedule (DESIGN.md section 7; the paper gives none): for the first
+``round(uniform_types * pretrain_steps)`` warm-up steps, L_c and L_s see ``P^g = 1 / G`` for
+every type, so all G coordinate heads learn at the same weight and none is given up early;
+then the probability head starts from zero (``P`` uniform) and the types compete on the
+objective L_c + w_s L_s as it stands (``experiments/type_schedule.py`` measured it)."""
+
 MODEL_SIZES = ("default", "tiny")  # the sizes mva_tutorial.methods.model_config takes
+
+
+def check_fraction(value, name: str) -> float:
+    """``value`` as a float in ``[0, 1]``; ``ValueError`` naming ``name`` otherwise.
+
+    >>> check_fraction(0.6, "uniform_types")
+    0.6
+    """
+    ok = (isinstance(value, numbers.Real) and not isinstance(value, bool)
+          and 0.0 <= float(value) <= 1.0)
+    if not ok:
+        raise ValueError(f"{name} must be a number in [0, 1] (a share of the warm-up steps), "
+                         f"got {value!r}")
+    return float(value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +90,9 @@ class Preset:
     # ((method, (pretrain_steps, steps)), ...) where a method's budget differs from the fields
     # above (a tuple, so that a Preset stays hashable)
     method_steps: tuple[tuple[str, tuple[int, int]], ...] = ()
+    # the share of the warm-up during which f_theta's type probabilities are held uniform
+    # (TrainConfig.uniform_types, the type schedule: DESIGN.md section 7)
+    uniform_types: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -83,6 +109,7 @@ class Preset:
         lr = self.lr
         if isinstance(lr, bool) or not isinstance(lr, numbers.Real) or not 0 < lr < math.inf:
             raise ValueError(f"Preset.lr must be a positive finite number, got {lr!r}")
+        check_fraction(self.uniform_types, "Preset.uniform_types")
         if not isinstance(self.method_steps, tuple):
             raise ValueError("Preset.method_steps must be a tuple of (method, (pretrain_steps, "
                              f"steps)) pairs, got {self.method_steps!r}")
@@ -109,9 +136,11 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
-                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items())),
+                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items()),
+                      uniform_types=UNIFORM_TYPES),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
-                   batch_size=2, val_every=10, val_objects=8, lr=1e-3),
+                   batch_size=2, val_every=10, val_objects=8, lr=1e-3,
+                   uniform_types=UNIFORM_TYPES),
 }
 PRESET_ALIASES: dict[str, str] = {"small": "reduced"}  # alias -> preset name
 
@@ -190,6 +219,7 @@ class TrainConfig:
     detach_coords: bool = True
     weights: dict | None = None  # loss term -> weight; None: the method's defaults
     types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
+    uniform_types: float = 0.0  # share of the warm-up with P held uniform (UNIFORM_TYPES)
     fast: bool = True  # the fast path (mva_tutorial.fast.fast_step); --no-fast: the plain one
     select: bool = True  # each stage ends with its best validated state (mva_tutorial.selection)
 
@@ -214,8 +244,18 @@ class TrainConfig:
         pretrain_steps, steps = p.steps_of(overrides.get("method", cls.method))
         fields = dict(config=p.name, steps=steps, pretrain_steps=pretrain_steps,
                       batch_size=p.batch_size, lr=p.lr, val_every=p.val_every,
-                      val_objects=p.val_objects)
+                      val_objects=p.val_objects, uniform_types=p.uniform_types)
         return cls(**{**fields, **overrides})
+
+
+def uniform_type_steps(cfg: TrainConfig) -> int:
+    """The warm-up steps of ``cfg`` with the type probabilities held uniform: the first
+    ``round(cfg.uniform_types * cfg.pretrain_steps)``.
+
+    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))
+    3000
+    """
+    return int(round(check_fraction(cfg.uniform_types, "uniform_types") * cfg.pretrain_steps))
 
 
 def check_train_views(views) -> tuple[int, int]:

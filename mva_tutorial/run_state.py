@@ -35,7 +35,13 @@ from .methods import (
 )
 from .paths import source_commit
 from .pretrained import check_out_folder, load_resume, resume_seconds, run_files, save_resume
-from .run_config import TrainConfig, check_train_views, cosine_schedule, preset
+from .run_config import (
+    TrainConfig,
+    check_train_views,
+    cosine_schedule,
+    preset,
+    uniform_type_steps,
+)
 from .selection import BestState
 from .version import __version__
 
@@ -116,6 +122,7 @@ class RunState:
     warm_sched: torch.optim.lr_scheduler.LRScheduler | None
     states: dict
     n_warm: int
+    n_uniform: int  # the first warm-up steps with P held uniform (the type schedule)
     total: int
     step: int
     views: tuple[int, int]  # (lo, hi) input views per joint step
@@ -166,6 +173,15 @@ def _model_options(cfg: TrainConfig, spec) -> dict:
                              "symmetry types)")
         model_kw["types"] = tuple(cfg.types)  # ModelConfig checks them (KNOWN_TYPES)
     return model_kw
+
+
+def _uniform_steps(cfg: TrainConfig, warm, n_warm: int) -> int:
+    """The warm-up steps with P held uniform (the type schedule): none for a warm-up without
+    type probabilities (DnP's) or with a single type (P = 1 throughout)."""
+    types = getattr(getattr(warm, "config", None), "types", ())
+    if not hasattr(warm, "uniform_types") or len(types) < 2:
+        return 0
+    return min(uniform_type_steps(cfg), n_warm)
 
 
 def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
@@ -260,7 +276,9 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         cfg=cfg, device=device, dev=dev, rank=rank, world=world, files=files,
         train_set=train_set, val_set=val_set, warm_val=warm_val, model=model, warm=warm,
         stages=stages, opt=opt, sched=sched, warm_opt=warm_opt, warm_sched=warm_sched,
-        states=states, n_warm=n_warm, total=n_warm + cfg.steps, step=step, views=(lo, hi),
+        states=states, n_warm=n_warm,
+        n_uniform=_uniform_steps(cfg, warm, n_warm),
+        total=n_warm + cfg.steps, step=step, views=(lo, hi),
         warm_batches=endless_batches(warm_set, cfg, world, rank, gen),
         joint_batches=endless_batches(train_set, cfg, world, rank, gen),
         view_rng=torch.Generator().manual_seed(cfg.seed + 1 + step),  # the same on every rank

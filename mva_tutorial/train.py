@@ -80,6 +80,7 @@ def _train_step(state: RunState, warming: bool) -> tuple[torch.Tensor, dict]:
     value checks and, on the CPU, the stage's tuned thread count (:mod:`mva_tutorial.fast`)."""
     cfg = state.cfg
     if warming:
+        _type_schedule(state)
         batch = to_device(first_views(next(state.warm_batches), cfg.n_views), state.dev)
         o, sc = state.warm_opt, state.warm_sched
     else:
@@ -101,6 +102,19 @@ def _train_step(state: RunState, warming: bool) -> tuple[torch.Tensor, dict]:
     return loss, terms
 
 
+def _type_schedule(state: RunState) -> None:
+    """The type schedule before warm-up step ``state.step``: P held uniform in the warm-up's
+    terms for the first ``state.n_uniform`` steps; at step ``n_uniform`` the probability head
+    is zeroed (P uniform, the ``types_compete`` event) and the types compete from then on."""
+    warm, n = state.warm, state.n_uniform
+    if n == 0:  # no schedule, or a warm-up without types (run_state: n_uniform)
+        return
+    warm.uniform_types = state.step < n
+    if state.step == n:
+        state.model.encoder.reset_type_head()
+        state.log({"event": "types_compete", "step": n})
+
+
 def _validate_step(state: RunState, warming: bool, bar) -> None:
     """The validation after ``state.step``, when one is due: the warm-up terms every
     ``4 * val_every`` warm-up steps and at its end, IoU and L1 every ``val_every`` joint steps
@@ -114,7 +128,7 @@ def _validate_step(state: RunState, warming: bool, bar) -> None:
             v = validate_warmup(state.warm, state.warm_val, state.dev, cfg.val_objects)
             state.log({"step": step, **v})
             bar.write(f"warm-up step {step}: " + "  ".join(f"{n} {x:.4f}" for n, x in v.items()))
-            if cfg.select:
+            if cfg.select and step > state.n_uniform:  # once the types compete
                 state.best.offer("warmup", step, warmup_score(v, cfg.weights), state.model)
             if warm_end:
                 _select(state, "warmup")  # before the resume file, which then holds it
@@ -171,6 +185,9 @@ def run_steps(state: RunState, max_steps: int | None = None) -> RunState:
                    "sec_per_step": ((time.time() - state.stage_t0)
                                     / max(1, state.step - state.stage_step0)),
                    **{n: float(v.detach()) for n, v in terms.items()}}
+            shares = getattr(state.warm, "shares", None) if warming else None
+            if shares is not None:  # the network's own mean P^g (the type schedule's log)
+                rec["type_shares"] = dict(zip(state.model.config.types, shares.tolist()))
             bar.set_postfix(stage=rec["stage"], loss=f"{rec['loss']:.3f}")
             state.log(rec)
         _validate_step(state, warming, bar)
@@ -262,6 +279,10 @@ def main(argv=None) -> int:
                    help="input views per object in each training step: K, or LO-HI for a "
                         "random number per step (default 4, the paper's K = 4; 1-5 is the "
                         "package's variant that trains for every view count)")
+    p.add_argument("--uniform-types", type=float, default=None, metavar="F",
+                   help="share of the warm-up with the type probabilities held uniform, "
+                        "before the types compete (default: the preset's, "
+                        "run_config.UNIFORM_TYPES; 0 for none)")
     p.add_argument("--no-detach", action="store_true",
                    help="let the task losses reach the coordinates and probabilities")
     p.add_argument("--types", default=None,
@@ -283,8 +304,8 @@ def main(argv=None) -> int:
 
 
 def _main(args) -> int:
-    overrides = {k: v for k, v in (("steps", args.steps), ("pretrain_steps", args.pretrain_steps))
-                 if v is not None}
+    overrides = {k: v for k, v in (("steps", args.steps), ("pretrain_steps", args.pretrain_steps),
+                                   ("uniform_types", args.uniform_types)) if v is not None}
     if args.train_views is not None:
         overrides["train_views"] = check_train_views(args.train_views)
     cfg = TrainConfig.from_preset(

@@ -107,6 +107,14 @@ class UNet2D(nn.Module):
         self.coord_head = nn.Conv2d(widths[0], 3 * n_types, 1)
         self.prob_head = nn.Conv2d(widths[0], n_types, 1)
 
+    @torch.no_grad()
+    def reset_type_head(self) -> None:
+        """Zero the probability head's weights and bias: ``P^g = 1 / G`` at every pixel, and
+        the softmax's gradient the same for every type (the type schedule's second part,
+        :mod:`mva_tutorial.run_config`)."""
+        self.prob_head.weight.zero_()
+        self.prob_head.bias.zero_()
+
     def forward(self, rgb: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
         sizes = check_shape(rgb, "rgb", ("N", 3, "H", "W"))
         check_shape(mask, "mask", ("N", 1, "H", "W"), sizes)
