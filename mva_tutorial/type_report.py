@@ -193,6 +193,92 @@ def report_checkpoint(path, split: str = "val", n_views: int = 4) -> TypeReport:
                        checkpoint_spurious_weight(ckpt))
 
 
+def plot_type_rows(model, item: dict, views: int = 4, size: float = 1.0):
+    """The paper's per-type figure (its appendix, ``sym_pred``) for one object: one row a type,
+    the predicted coordinates ``C^g`` of every input view as NOCS colours on the left and their
+    probabilities ``P^g`` on the right; the first row holds the input images and the true NOCS.
+
+    Args:
+        model: a model with ``encoder`` and ``config.types``.
+        item: a dataset item: ``rgb (K, 3, H, W)``, ``mask (K, 1, H, W)``,
+            ``nocs (K, 3, H, W)``, ``category``; its first ``views`` views are drawn.
+
+    Returns ``(fig, shares)``, ``shares`` the mean ``P^g`` over the drawn foreground pixels
+    (``{type: share}``), also printed in the row labels.
+
+    Convention: coordinates are centred canonical, drawn as ``C + 0.5`` (the NOCS colours);
+    background white; probabilities on ``[0, 1]`` (magma).
+    """
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    k = min(int(views), item["rgb"].shape[0])
+    if k < 1:
+        raise ValueError(f"views must be >= 1, got {views}")
+    mask = item["mask"][:k]
+    pred = predict_types(model, item["rgb"][:k], mask)
+    types = tuple(model.config.types)
+    fg = mask[:, 0].bool()
+    shares = pred["probs"].permute(1, 0, 2, 3)[:, fg].mean(1).tolist() if fg.any() else [0] * len(
+        types)
+    fig, axes = plt.subplots(1 + len(types), 2 * k, figsize=(size * 2 * k, size * (1 + len(types))),
+                             squeeze=False)
+    for v in range(k):
+        m = fg[v].numpy()
+        axes[0, v].imshow(item["rgb"][v].permute(1, 2, 0).numpy())
+        axes[0, k + v].imshow(np.where(m[..., None], item["nocs"][v].permute(1, 2, 0).numpy(), 1))
+        for g in range(len(types)):
+            c = np.clip(pred["coords"][v, g].permute(1, 2, 0).numpy() + 0.5, 0, 1)
+            axes[1 + g, v].imshow(np.where(m[..., None], c, 1.0))
+            axes[1 + g, k + v].imshow(np.where(m, pred["probs"][v, g].numpy(), np.nan),
+                                      cmap="magma", vmin=0, vmax=1)
+    for ax in axes.flat:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    axes[0, 0].set_ylabel("inputs", fontsize=7)
+    axes[0, k].set_ylabel("true NOCS", fontsize=7)
+    for g, t in enumerate(types):
+        axes[1 + g, 0].set_ylabel(f"{t}\nshare {shares[g]:.2f}", fontsize=7)
+    axes[0, 0].set_title("coordinates C^g", fontsize=7, loc="left")
+    axes[0, k].set_title("probabilities P^g", fontsize=7, loc="left")
+    fig.suptitle(f"{item['category']}: one row a symmetry type", fontsize=8)
+    fig.tight_layout()
+    return fig, dict(zip(types, shares))
+
+
+@torch.no_grad()
+def cont_share_by_radius(model, items: Iterable[dict], n_views: int = 4, bins: int = 8,
+                         sym: str = "rot_cont_z") -> dict[str, list]:
+    """The probability of ``sym`` (the continuous rotation) against the distance from the z
+    axis: every foreground pixel's ``P^sym`` binned by ``sqrt(x^2 + y^2)`` of its true centred
+    coordinate (0 on the axis, about 0.7 at a corner of the cube).
+
+    Returns ``{"radius": bin centres, "share": mean P per bin (NaN where empty), "pixels":
+    counts per bin}``, lists of length ``bins`` over ``[0, sqrt(0.5)]``. The paper's appendix
+    reports the continuous type near the objects' centres: the share falls with the radius.
+    """
+    types = tuple(model.config.types)
+    if sym not in types:
+        raise ValueError(f"sym must be one of the model's types {types}, got {sym!r}")
+    g = types.index(sym)
+    edges = torch.linspace(0.0, 0.5 ** 0.5, bins + 1, dtype=torch.float64)
+    sums = torch.zeros(bins, dtype=torch.float64)
+    counts = torch.zeros(bins, dtype=torch.float64)
+    for item in items:
+        mask = item["mask"][:n_views]
+        fg = mask[:, 0].bool()
+        if not fg.any():
+            continue
+        p = predict_types(model, item["rgb"][:n_views], mask)["probs"][:, g][fg].double()
+        t = item["nocs"][:n_views].permute(0, 2, 3, 1)[fg].double() - 0.5  # (n, 3)
+        idx = torch.bucketize(t[:, :2].norm(dim=1), edges[1:-1])  # (n,) in 0..bins-1
+        sums += torch.bincount(idx, p, minlength=bins)
+        counts += torch.bincount(idx, minlength=bins).double()
+    share = torch.where(counts > 0, sums / counts.clamp_min(1), torch.full_like(sums, float("nan")))
+    return {"radius": ((edges[1:] + edges[:-1]) / 2).tolist(), "share": share.tolist(),
+            "pixels": counts.long().tolist()}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mva_tutorial.analysis",
                                 description=__doc__.split("\n\n")[0],
