@@ -1,46 +1,111 @@
-"""The type schedule, measured on warm-up-only runs of ``ours`` (issue 32).
+"""The type schedule, measured at the end of f_theta's warm-up (issue 32).
 
-Trains f_theta's warm-up alone (the ``reduced`` preset's 5,000 steps of L_c + L_s, K = 4, no
-joint steps) with a given share of it spent with the type probabilities held uniform
-(``--uniform-types``, 0 for the plain warm-up), then prints the type audit of the result on the
-validation split (``python -m mva_tutorial.analysis types``)::
+The warm-up of ``ours`` (``reduced`` preset: 5,000 steps of L_c + L_s, K = 4) is the part of the
+recipe where the type probabilities are decided. Two modes:
 
-    python experiments/type_schedule.py --uniform-types 0.6 > experiments/type_schedule_u0.6.log
-    python experiments/type_schedule.py --uniform-types 0 > experiments/type_schedule_u0.log
+``watch RUN_DIR OUT``: waits until the run in ``RUN_DIR`` logs ``warmup_done`` and copies its
+resume file (``ours_last.pt``, which then holds the warm-up's selected state) to ``OUT``
+before the first joint validation replaces it. Run beside the documented training command::
 
-Writes the run into ``runs/type_schedule/u<F>/``. The first line of the log names the commit
-the script ran at (``git checkout`` it for the package code it ran with).
+    python -m mva_tutorial.train --method ours --config reduced --out data_small/checkpoints \
+        --overwrite &
+    python experiments/type_schedule.py watch data_small/checkpoints runs/ours_warmup_end.pt
+
+``audit FILE``: the type audit (``python -m mva_tutorial.analysis types``) of the f_theta held
+in a resume file (or a checkpoint), on the validation split, with L_s weighted 1 as trained::
+
+    python experiments/type_schedule.py audit runs/ours_warmup_end.pt \
+        > experiments/type_schedule_warmup_end.log
+
+``warmup --uniform-types F``: a warm-up-only run (``--steps 0``) with that share of the
+warm-up with P held uniform (0: the plain warm-up), then its audit::
+
+    python experiments/type_schedule.py warmup --uniform-types 0
+
+The first line of every log names the commit the script ran at.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import torch
 
+from mva_tutorial.data import MVADataset
+from mva_tutorial.methods import METHODS
 from mva_tutorial.paths import source_commit
-from mva_tutorial.type_report import format_report, report_checkpoint
+from mva_tutorial.type_report import format_report, report_checkpoint, type_report
+
+
+def header(**kw) -> None:
+    extra = "  ".join(f"{k} {v}" for k, v in kw.items())
+    print(f"commit {source_commit()}  cpu {torch.backends.cpu.get_cpu_capability()}  {extra}",
+          flush=True)
+
+
+def watch(run_dir: Path, out: Path, poll: float = 2.0) -> None:
+    log = run_dir / "ours_log.running.jsonl"
+    while True:
+        if log.exists():
+            for line in log.read_text().splitlines():
+                rec = json.loads(line)
+                if rec.get("event") == "warmup_done":
+                    out.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(run_dir / "ours_last.pt", out)
+                    print(f"copied the warm-up's end (step {rec['step']}) to {out}", flush=True)
+                    return
+        time.sleep(poll)
+
+
+def audit(path: Path) -> None:
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    header(file=path.name, step=state.get("step"))
+    if "model" not in state:  # a checkpoint: the command's own audit
+        print(format_report(report_checkpoint(path, "val")))
+        return
+    spec = METHODS["ours"]
+    model = spec.model_class(spec.config_class.from_dict(state["model_config"]))
+    model.load_state_dict(state["model"])
+    ds = MVADataset("val", 4, 0, config="small")
+    print(format_report(type_report(model.eval(), (ds[i] for i in range(len(ds))))))
+
+
+def warmup(uniform_types: float, pretrain_steps: int) -> None:
+    out = f"runs/type_schedule/u{uniform_types:g}"
+    header(uniform_types=uniform_types, pretrain_steps=pretrain_steps)
+    t0 = time.time()
+    subprocess.run([sys.executable, "-m", "mva_tutorial.train", "--method", "ours", "--config",
+                    "reduced", "--steps", "0", "--pretrain-steps", str(pretrain_steps),
+                    "--uniform-types", str(uniform_types), "--out", out, "--overwrite"],
+                   check=True, stderr=subprocess.DEVNULL)
+    print(f"warm-up: {(time.time() - t0) / 60:.1f} min", flush=True)
+    print(format_report(report_checkpoint(f"{out}/ours.pt", "val")), flush=True)
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--uniform-types", type=float, required=True)
-    p.add_argument("--pretrain-steps", type=int, default=5000)
+    sub = p.add_subparsers(dest="mode", required=True)
+    w = sub.add_parser("watch")
+    w.add_argument("run_dir", type=Path)
+    w.add_argument("out", type=Path)
+    a = sub.add_parser("audit")
+    a.add_argument("file", type=Path)
+    r = sub.add_parser("warmup")
+    r.add_argument("--uniform-types", type=float, required=True)
+    r.add_argument("--pretrain-steps", type=int, default=5000)
     args = p.parse_args()
-    out = f"runs/type_schedule/u{args.uniform_types:g}"
-    print(f"commit {source_commit()}  cpu {torch.backends.cpu.get_cpu_capability()}  "
-          f"uniform_types {args.uniform_types:g}  pretrain_steps {args.pretrain_steps}",
-          flush=True)
-    t0 = time.time()
-    subprocess.run([sys.executable, "-m", "mva_tutorial.train", "--method", "ours", "--config",
-                    "reduced", "--steps", "0", "--pretrain-steps", str(args.pretrain_steps),
-                    "--uniform-types", str(args.uniform_types), "--out", out, "--overwrite"],
-                   check=True, stderr=subprocess.DEVNULL)
-    print(f"warm-up: {(time.time() - t0) / 60:.1f} min", flush=True)
-    print(format_report(report_checkpoint(f"{out}/ours.pt", "val")), flush=True)
+    if args.mode == "watch":
+        watch(args.run_dir, args.out)
+    elif args.mode == "audit":
+        audit(args.file)
+    else:
+        warmup(args.uniform_types, args.pretrain_steps)
 
 
 if __name__ == "__main__":

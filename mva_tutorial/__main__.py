@@ -1,4 +1,4 @@
-"""``python -m mva_tutorial [status|selfcheck|reproduce|book]``: the package's main entry point.
+"""``python -m mva_tutorial [status|selfcheck|reproduce|types|book]``: the main entry point.
 
 - ``status`` (default): what is installed, which renderer backend works, which datasets and
   checkpoints are present.
@@ -8,6 +8,9 @@
   evaluates the shipped checkpoints that exist and writes ``results/``. ``--config`` names the
   preset as in ``train`` and ``evaluate`` (``reduced``, its alias ``small``, or ``tiny`` with
   ``--checkpoints DIR``); ``--train`` retrains every method at that preset first.
+- ``types CHECKPOINT [--split val]``: the type audit, ``python -m mva_tutorial.analysis
+  types`` (:mod:`mva_tutorial.type_report`): does f_theta put its probability on each
+  object's cheapest symmetry type?
 - ``book --out DIR [--notebooks 01,03]``: executes the notebooks in fresh kernels and writes the
   tutorial as a static site, one HTML page per notebook with its figures and ``DIR/index.html``
   (``mva_tutorial.book``).
@@ -148,10 +151,17 @@ def main(argv=None) -> int:
     r.add_argument("--checkpoints", default=None,
                    help="the checkpoints to evaluate (and --train into); default: "
                         "data_small/checkpoints")
+    sub.add_parser("types", help="does f_theta infer the symmetry? CHECKPOINT [--split val] "
+                   "(mva_tutorial.type_report)", add_help=False)
     b = sub.add_parser("book", help="execute the notebooks and write them as a static site")
     b.add_argument("--out", required=True, help="folder for index.html and one page a notebook")
     b.add_argument("--notebooks", default=None, help="comma-separated numbers, e.g. 01,03")
     b.add_argument("--timeout", type=int, default=1800, help="seconds a cell may run")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["types"]:  # its own parser: python -m mva_tutorial.analysis types
+        from . import type_report
+
+        return type_report.main(argv)
     args = p.parse_args(argv)
     if args.cmd == "book":
         from . import book

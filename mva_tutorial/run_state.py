@@ -37,6 +37,7 @@ from .paths import source_commit
 from .pretrained import check_out_folder, load_resume, resume_seconds, run_files, save_resume
 from .run_config import (
     TrainConfig,
+    check_fraction,
     check_train_views,
     cosine_schedule,
     preset,
@@ -199,6 +200,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     if cfg.steps < 0 or cfg.pretrain_steps < 0:
         raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
                          f"{cfg.pretrain_steps}")
+    check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
     cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
     model_kw = _model_options(cfg, spec)
     run = preset(cfg.config)  # ValueError naming the presets

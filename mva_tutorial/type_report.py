@@ -37,8 +37,19 @@ from collections.abc import Iterable, Sequence
 
 import torch
 
-from .analysis import predict_types
+from ._validate import check_shape
 from .symmetry import coord_loss, spurious_loss
+
+
+@torch.no_grad()
+def encode_types(model, rgb: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
+    """f_theta of ``model`` (in eval mode) on one object's ``rgb (K, 3, H, W)`` and
+    ``mask (K, 1, H, W)``: ``{"coords": (K, G, 3, H, W), "probs": (K, G, H, W)}``."""
+    sizes = check_shape(rgb, "rgb", ("K", 3, "H", "W"))
+    check_shape(mask, "mask", ("K", 1, "H", "W"), sizes)
+    model.eval()
+    out = model.encoder(rgb, mask.to(rgb.dtype))
+    return {"coords": out["coords"], "probs": out["probs"]}
 
 
 @dataclasses.dataclass
@@ -106,7 +117,7 @@ def committed_costs(model, item: dict, n_views: int = 4, spurious_weight: float 
     if not fg.any():
         raise ValueError(f"object {item.get('object_id', '?')} has no foreground pixel in its "
                          f"first {n_views} views: nothing to measure")
-    pred = predict_types(model, item["rgb"][:n_views], mask)
+    pred = encode_types(model, item["rgb"][:n_views], mask)
     types = tuple(model.config.types)
     target = item["nocs"][:n_views].to(pred["coords"].dtype) - 0.5  # centred canonical
     k = mask.shape[0]
@@ -216,7 +227,7 @@ def plot_type_rows(model, item: dict, views: int = 4, size: float = 1.0):
     if k < 1:
         raise ValueError(f"views must be >= 1, got {views}")
     mask = item["mask"][:k]
-    pred = predict_types(model, item["rgb"][:k], mask)
+    pred = encode_types(model, item["rgb"][:k], mask)
     types = tuple(model.config.types)
     fg = mask[:, 0].bool()
     shares = pred["probs"].permute(1, 0, 2, 3)[:, fg].mean(1).tolist() if fg.any() else [0] * len(
@@ -269,7 +280,7 @@ def cont_share_by_radius(model, items: Iterable[dict], n_views: int = 4, bins: i
         fg = mask[:, 0].bool()
         if not fg.any():
             continue
-        p = predict_types(model, item["rgb"][:n_views], mask)["probs"][:, g][fg].double()
+        p = encode_types(model, item["rgb"][:n_views], mask)["probs"][:, g][fg].double()
         t = item["nocs"][:n_views].permute(0, 2, 3, 1)[fg].double() - 0.5  # (n, 3)
         idx = torch.bucketize(t[:, :2].norm(dim=1), edges[1:-1])  # (n,) in 0..bins-1
         sums += torch.bincount(idx, p, minlength=bins)
