@@ -310,6 +310,14 @@ def spurious_loss(coords: torch.Tensor, probs: torch.Tensor, distance_field: tor
 
     Convention: D is read by trilinear interpolation (:func:`mva_tutorial.grid.sample_volume`);
     outside the cube it grows with the distance to the cube.
+
+    The gradient reaches ``probs`` *and* ``coords``, as equation 2 is written: besides charging
+    a type for its spurious points, L_s pulls each type's coordinates towards places whose
+    whole closure lies near the surface. A network can lower it by bending ``C^g`` away from
+    the truth (a circle through a bent coordinate can pay less than the circle through the
+    exact one), which L_c then pays for; the type audit (:mod:`mva_tutorial.type_report`)
+    measures both terms per type. Even exact coordinates pay a floor of about 0.01 for their
+    true symmetry: the trilinear reads of a 32^3 distance field.
     """
     sizes = _check_loss_inputs(coords, probs, mask, types)
     check_shape(distance_field, "distance_field", (sizes["B"], 1, "S", "S", "S"))

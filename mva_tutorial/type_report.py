@@ -290,6 +290,52 @@ def cont_share_by_radius(model, items: Iterable[dict], n_views: int = 4, bins: i
             "pixels": counts.long().tolist()}
 
 
+def share_history(log_path) -> dict:
+    """The network's mean type shares over the warm-up steps of a training log (the
+    ``type_shares`` of its warm-up records, :mod:`mva_tutorial.train`).
+
+    Returns ``{"steps": [...], "shares": {type: [...]}, "compete": step or None}``, ``compete``
+    the step at which the type schedule zeroed the probability head (its ``types_compete``
+    event); ``ValueError`` for a log without type shares.
+    """
+    from pathlib import Path
+
+    steps, shares, compete = [], {}, None
+    for line in Path(log_path).read_text(encoding="utf-8").splitlines():
+        rec = json.loads(line)
+        if rec.get("event") == "types_compete":
+            compete = rec["step"]
+        if "type_shares" in rec:
+            steps.append(rec["step"])
+            for t, v in rec["type_shares"].items():
+                shares.setdefault(t, []).append(v)
+    if not steps:
+        raise ValueError(f"{log_path} has no type shares: a warm-up of ours logs them")
+    return {"steps": steps, "shares": shares, "compete": compete}
+
+
+def plot_share_history(histories: dict, size: float = 3.2):
+    """One panel a run (``name -> share_history(...)``): each type's mean share over the
+    warm-up steps, the step where the types start to compete marked. Returns the figure."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(histories), figsize=(size * 1.4 * len(histories), size),
+                             squeeze=False, sharey=True)
+    for ax, (name, h) in zip(axes[0], histories.items()):
+        for t, v in h["shares"].items():
+            ax.plot(h["steps"], v, label=t)
+        if h["compete"] is not None:
+            ax.axvline(h["compete"], color="k", ls=":", lw=1)
+            ax.text(h["compete"], 0.97, " types compete", fontsize=7, va="top")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("warm-up step")
+        ax.set_ylim(0, 1)
+    axes[0, 0].set_ylabel("mean P^g over the object pixels")
+    axes[0, -1].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mva_tutorial.analysis",
                                 description=__doc__.split("\n\n")[0],
