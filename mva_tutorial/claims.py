@@ -111,8 +111,11 @@ def _view_claims(t: dict) -> list[Claim]:
         return [Claim(f, STATED, "not measured", None) for f in (f1, f2, f3)]
     lead = {k: t[("ours", k, "mean")] - max(t[(m, k, "mean")] for m in others
                                             if (m, k, "mean") in t) for k in views}
-    out.append(Claim(f1, STATED, "lead over the best other method: " + ", ".join(
-        f"{k}: {lead[k] * 100:+.1f}" for k in views) + " points", min(lead.values()) > 0))
+    # the paper's methods only: the ablation ours_cont is this package's, not the paper's
+    out.append(Claim(f1, STATED, f"lead over the best of {', '.join(others)} (the paper's "
+                     "methods; not the ablation ours_cont): " + ", ".join(
+                         f"{k}: {lead[k] * 100:+.1f}" for k in views) + " points",
+                     min(lead.values()) > 0))
     curves = {m: [(k, t[(m, k, "mean")]) for k in views if (m, k, "mean") in t]
               for m in ("ours", *others)}
     drops = {m: [f"falls from {k} to {k2} views ({a:.3f} -> {b:.3f})"

@@ -156,6 +156,24 @@ def check_device(device: str | torch.device) -> torch.device:
     return dev
 
 
+def check_state_shapes(model_class: type, config, state: dict, path) -> None:
+    """``ValueError`` unless ``model_class(config)`` has exactly the tensors of ``state``,
+    name and shape: built on the ``meta`` device, so a config whose sizes were edited (a huge
+    width, say) is refused before a byte is allocated for it; a config that matches its own
+    saved tensors is no bigger than the file that holds them."""
+    with torch.device("meta"):
+        expected = model_class(config).state_dict()
+    wrong = sorted(k for k in set(expected) | set(state)
+                   if k not in expected or k not in state or expected[k].shape != state[k].shape)
+    if wrong:
+        k = wrong[0]
+        shapes = (f"config {tuple(expected[k].shape) if k in expected else 'none'}, "
+                  f"file {tuple(state[k].shape) if k in state else 'none'}")
+        raise ValueError(f"{path}: its config does not match its weights ({len(wrong)} tensors "
+                         f"differ, e.g. {k}: {shapes}); the file was edited or damaged: "
+                         "retrain it or restore the original")
+
+
 def load_checkpoint(path: str | os.PathLike,
                     device: str | torch.device = "cpu") -> tuple[torch.nn.Module, dict]:
     """Rebuild the model saved at ``path``; returns ``(model, checkpoint_dict)``.
@@ -206,6 +224,7 @@ def load_checkpoint(path: str | os.PathLike,
         # existed, whose renderer is the "local" occlusion network
         saved_config = {"occlusion": "local", **ckpt["model_config"]}
         config = spec.config_class.from_dict({**spec.fixed, **saved_config})
+        check_state_shapes(spec.model_class, config, saved, path)  # before any allocation
         model = spec.model_class(config)
         state = {k: v.float() if v.is_floating_point() else v for k, v in saved.items()}
         model.load_state_dict(state)

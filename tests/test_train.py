@@ -417,3 +417,28 @@ def test_finish_run_writes_the_checkpoint_and_the_finished_log(tmp_path):
 
 def _log_lines(path):
     return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_a_huge_width_in_a_redigested_checkpoint_is_refused_before_allocating(tiny_run, tmp_path):
+    """An edited config (unet3d_widths with a 100,000-channel level) under a recomputed digest:
+    refused by name, in a child whose address space allows 1 GiB more than it starts with, so
+    building the model for real (gigabytes for its first tensor) would fail otherwise."""
+    _, ckpt = tiny_run
+    state = torch.load(ckpt, weights_only=True)
+    cfg = dict(state["model_config"], unet3d_widths=[8, 100_000])
+    torch.save(_sealed(dict(state, model_config=cfg)), tmp_path / "huge.pt")
+    code = (
+        "import resource, re, sys, torch\n"
+        "from mva_tutorial.pretrained import load_checkpoint\n"
+        "vm = int(re.search(r'VmSize:\\s+(\\d+)', open('/proc/self/status').read()).group(1))\n"
+        "limit = vm * 1024 + 2 ** 30\n"
+        "resource.setrlimit(resource.RLIMIT_AS, (limit, limit))\n"
+        "try:\n"
+        "    load_checkpoint(sys.argv[1])\n"
+        "except ValueError as e:\n"
+        "    print('refused:', e)\n")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "huge.pt")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "refused:" in out.stdout and "does not match its weights" in out.stdout
+    assert "unet3d" in out.stdout
