@@ -79,9 +79,33 @@ def test_zero_views_raise(model):
         model(rgb[:, :0], mask[:, :0])
 
 
-def test_empty_masks_give_finite_output(model):
+def test_empty_masks_and_views_are_refused_by_name(model):
+    """An all-zero mask, or an all-zero view_mask row, would give an empty volume: an error
+    that names the object and its views instead (issue: never a silent wrong answer)."""
     rgb, mask = random_views()
-    out = model(rgb, torch.zeros_like(mask))
+    empty = mask.clone()
+    empty[1] = 0
+    with pytest.raises(ValueError, match=r"object 1 of the batch has no foreground pixel in its "
+                                         r"views \[0, 1, 2\]"):
+        model(rgb, empty)
+    with pytest.raises(ValueError, match="object 0 of the batch has no real view"):
+        model(rgb, mask, view_mask=torch.tensor([[False] * 3, [True] * 3]))
+    half = mask.clone()
+    half[0, :2] = 0  # views 0 and 1 empty, view 2 real: a sound input
+    model(rgb, half)
+    with pytest.raises(ValueError, match=r"no foreground pixel in its views \[0, 1\]"):
+        model(rgb, half, view_mask=torch.tensor([[True, True, False], [True] * 3]))
+    with pytest.raises(TypeError, match=r"uint8.*rgb.float\(\) / 255"):
+        model((rgb * 255).to(torch.uint8), mask)
+
+
+def test_empty_masks_give_finite_output(model):
+    """Inside the fast path's trusted inputs (no value checks) empty masks stay finite."""
+    from mva_tutorial.fast import fast_step
+
+    rgb, mask = random_views()
+    with fast_step({"rgb": rgb, "mask": mask}):
+        out = model(rgb, torch.zeros_like(mask))
     assert torch.equal(out["W_bar"], torch.zeros_like(out["W_bar"]))
     for key, v in out.items():
         assert torch.isfinite(v).all(), key
@@ -90,8 +114,11 @@ def test_empty_masks_give_finite_output(model):
 
 
 def test_an_object_with_no_valid_view_is_finite(model):
+    from mva_tutorial.fast import fast_step
+
     rgb, mask = random_views()
-    out = model(rgb, mask, view_mask=torch.tensor([[False] * 3, [True] * 3]))
+    with fast_step({"rgb": rgb, "mask": mask}):
+        out = model(rgb, mask, view_mask=torch.tensor([[False] * 3, [True] * 3]))
     assert torch.equal(out["V_bar"][0], torch.zeros_like(out["V_bar"][0]))
     assert all(torch.isfinite(v).all() for v in out.values())
 

@@ -136,6 +136,9 @@ def check_views(rgb: torch.Tensor, mask: torch.Tensor,
     check_shape(mask, "mask", ("B", "K", 1, "H", "W"), sizes)
     if image_size is not None:
         check_image_size(sizes, image_size)
+    if rgb.dtype == torch.uint8:
+        raise TypeError("rgb is uint8 (an 8-bit image); the model takes float images in [0, 1]: "
+                        "pass rgb.float() / 255")
     check_floating(rgb, "rgb")
     check_finite(rgb, "rgb")
     if value_checks_on():  # skipped in trusted_inputs() (a host-device sync)
@@ -148,6 +151,8 @@ def check_views(rgb: torch.Tensor, mask: torch.Tensor,
     if view_mask is not None:
         check_shape(view_mask, "view_mask", ("B", "K"), sizes)
         check_mask(view_mask, "view_mask")
+    if value_checks_on():
+        check_some_foreground(mask, view_mask)
     if like is not None:
         if rgb.device != like.device:
             raise ValueError(f"rgb is on {rgb.device} but the model is on {like.device}; move "
@@ -156,6 +161,23 @@ def check_views(rgb: torch.Tensor, mask: torch.Tensor,
             raise TypeError(f"rgb is {rgb.dtype} but the model's weights are {like.dtype}; pass "
                             f"rgb.to({like.dtype}) (or convert the model)")
     return sizes
+
+
+def check_some_foreground(mask: torch.Tensor, view_mask: torch.Tensor | None) -> None:
+    """``ValueError`` naming the object (its index in the batch) and its views when an object
+    has no real view (``view_mask (B, K)`` all zero) or no foreground pixel in its real views
+    (``mask (B, K, 1, H, W)``): the model would return an empty volume, not an answer."""
+    real = torch.ones(mask.shape[:2], dtype=torch.bool, device=mask.device) if view_mask is None \
+        else view_mask.detach() > 0  # (B, K)
+    per_view = (mask.detach().flatten(2) > 0).any(-1)  # (B, K): a foreground pixel in the view
+    for b in torch.nonzero(~(per_view & real).any(1)).flatten().tolist():
+        if not bool(real[b].any()):
+            raise ValueError(f"object {b} of the batch has no real view: its view_mask row is "
+                             "all zero; give each object at least one view")
+        views = torch.nonzero(real[b]).flatten().tolist()
+        raise ValueError(f"object {b} of the batch has no foreground pixel in its views {views}: "
+                         "its masks are all zero (a wrong mask file, or a threshold that "
+                         "rejects every pixel?); the model needs the object's silhouette")
 
 
 class VolumeModel(nn.Module):
