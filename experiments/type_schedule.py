@@ -17,6 +17,12 @@ in a resume file (or a checkpoint), on the validation split, with L_s weighted 1
     python experiments/type_schedule.py audit runs/ours_warmup_end.pt \
         > experiments/type_schedule_warmup_end.log
 
+``head FILE [--steps N]``: from the f_theta of a resume file (the end of the uniform part),
+the probability head zeroed and trained alone on L_c + L_s, the rest frozen, then the audit::
+
+    python experiments/type_schedule.py head runs/ours_uniform_end.pt --steps 500 \
+        > experiments/type_schedule_head_only.log
+
 ``warmup --uniform-types F``: a warm-up-only run (``--steps 0``) with that share of the
 warm-up with P held uniform (0: the plain warm-up), then its audit::
 
@@ -76,6 +82,48 @@ def audit(path: Path) -> None:
     print(format_report(type_report(model.eval(), (ds[i] for i in range(len(ds))))))
 
 
+def head_only(path: Path, steps: int, lr: float) -> None:
+    """From a resume file's f_theta: zero the probability head and train it alone (trunk and
+    coordinate heads frozen) on L_c + L_s for ``steps`` steps of the training split, then
+    audit. What the second part of the schedule does when only the head may move."""
+    from torch.utils.data import DataLoader
+
+    from mva_tutorial.methods import warmup_loss
+
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    header(file=path.name, step=state.get("step"), head_only_steps=steps, lr=lr)
+    spec = METHODS["ours"]
+    model = spec.model_class(spec.config_class.from_dict(state["model_config"]))
+    model.load_state_dict(state["model"])
+    model.encoder.reset_type_head()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    head = model.encoder.prob_head
+    for p in head.parameters():
+        p.requires_grad_(True)
+    warm = warmup_loss("ours", model)
+    opt = torch.optim.Adam(head.parameters(), lr=lr)
+    train = MVADataset("train", 4, 0, config="small", views="random")
+    gen = torch.Generator().manual_seed(0)
+    step, t0 = 0, time.time()
+    while step < steps:
+        for batch in DataLoader(train, 4, shuffle=True, drop_last=True, generator=gen):
+            terms = warm(batch)
+            loss = terms["coord"] + terms["spurious"]
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+            if step % 100 == 0:
+                print(f"step {step} loss {float(loss):.4f} shares "
+                      f"{[round(x, 3) for x in warm.shares.tolist()]}", flush=True)
+            if step == steps:
+                break
+    print(f"head-only: {(time.time() - t0) / 60:.1f} min", flush=True)
+    ds = MVADataset("val", 4, 0, config="small")
+    print(format_report(type_report(model.eval(), (ds[i] for i in range(len(ds))))))
+
+
 def warmup(uniform_types: float, pretrain_steps: int) -> None:
     out = f"runs/type_schedule/u{uniform_types:g}"
     header(uniform_types=uniform_types, pretrain_steps=pretrain_steps)
@@ -96,6 +144,10 @@ def main() -> None:
     w.add_argument("out", type=Path)
     a = sub.add_parser("audit")
     a.add_argument("file", type=Path)
+    h = sub.add_parser("head")
+    h.add_argument("file", type=Path)
+    h.add_argument("--steps", type=int, default=500)
+    h.add_argument("--lr", type=float, default=1e-3)
     r = sub.add_parser("warmup")
     r.add_argument("--uniform-types", type=float, required=True)
     r.add_argument("--pretrain-steps", type=int, default=5000)
@@ -104,6 +156,8 @@ def main() -> None:
         watch(args.run_dir, args.out)
     elif args.mode == "audit":
         audit(args.file)
+    elif args.mode == "head":
+        head_only(args.file, args.steps, args.lr)
     else:
         warmup(args.uniform_types, args.pretrain_steps)
 
