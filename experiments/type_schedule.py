@@ -95,6 +95,7 @@ def head_only(path: Path, steps: int, lr: float) -> None:
     spec = METHODS["ours"]
     model = spec.model_class(spec.config_class.from_dict(state["model_config"]))
     model.load_state_dict(state["model"])
+    torch.manual_seed(0)  # the random views of the training split
     model.encoder.reset_type_head()
     for p in model.parameters():
         p.requires_grad_(False)
