@@ -9,8 +9,10 @@ what was received, instead of a traceback from deep inside torch.
 from __future__ import annotations
 
 import contextlib
+import errno
 import numbers
 import os
+import shutil
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -207,6 +209,56 @@ def umask_mode() -> int:
     return 0o666 & ~mask
 
 
+class DiskFullError(OSError):
+    """No space left on the file system that holds ``filename``: its message is the one line
+    every command prints, ``no space left on MOUNT while writing PATH``."""
+
+    def __init__(self, path: str | os.PathLike):
+        path = Path(path)
+        super().__init__(errno.ENOSPC, "No space left on device", str(path))
+
+    def __str__(self) -> str:
+        return f"no space left on {mount_point(self.filename)} while writing {self.filename}"
+
+
+def mount_point(path: str | os.PathLike) -> str:
+    """The mount point of the file system that holds ``path`` (or would: the nearest existing
+    parent is asked)."""
+    p = Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    while not os.path.ismount(p) and p != p.parent:
+        p = p.parent
+    return str(p)
+
+
+def disk_full(path: str | os.PathLike, error: BaseException) -> bool:
+    """Whether ``error`` (raised while writing ``path``) means a full file system: ENOSPC
+    (or EDQUOT), or a write error of a library that drops the errno (torch's "unexpected pos")
+    on a file system with less than 1 MiB free."""
+    if isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT):
+        return True
+    if isinstance(error, (OSError, RuntimeError)):
+        try:
+            return shutil.disk_usage(mount_point(path)).free < 2 ** 20
+        except OSError:
+            return False
+    return False
+
+
+@contextlib.contextmanager
+def name_disk_full(path: str | os.PathLike):
+    """Turn a full file system while writing ``path`` into :class:`DiskFullError`."""
+    try:
+        yield
+    except DiskFullError:
+        raise
+    except (OSError, RuntimeError) as e:
+        if disk_full(path, e):
+            raise DiskFullError(path) from e
+        raise
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[str], None], suffix: str = ".tmp"
                  ) -> Path:
     """Write ``path`` through ``write(tmp_path)`` on a temporary file in the same folder, then
@@ -219,10 +271,12 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], suffix: 
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    with name_disk_full(path):
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
     os.close(fd)
     try:
-        write(tmp)
+        with name_disk_full(path):
+            write(tmp)
         os.chmod(tmp, umask_mode())
         os.replace(tmp, path)
     finally:

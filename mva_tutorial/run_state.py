@@ -24,6 +24,7 @@ import torch
 import torch.distributed as dist
 
 from . import data
+from ._validate import name_disk_full
 from .fast import ThreadTuner
 from .methods import (
     build_model,
@@ -151,7 +152,7 @@ class RunState:
     def log(self, record: dict) -> None:
         """Append ``record`` to the running log as one JSON line (rank 0 only)."""
         if self.rank == 0:
-            with open(self.log_path, "a") as f:
+            with name_disk_full(self.log_path), open(self.log_path, "a") as f:
                 f.write(json.dumps(record) + "\n")
 
     def save_last(self) -> None:

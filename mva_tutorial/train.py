@@ -171,6 +171,15 @@ def run_steps(state: RunState, max_steps: int | None = None) -> RunState:
     stop = state.total if max_steps is None else min(state.total, state.step + max_steps)
     bar = tqdm(total=state.total, initial=state.step, desc=f"train {state.cfg.method}",
                disable=state.rank != 0)
+    try:
+        _steps_until(state, stop, bar)
+    finally:  # an error is printed on a line of its own
+        bar.close()
+    return state
+
+
+def _steps_until(state: RunState, stop: int, bar) -> None:
+    """The loop of :func:`run_steps`: the steps, log records and validations up to ``stop``."""
     while state.step < stop:
         warming = state.step < state.n_warm
         if not warming and state.step == state.n_warm and state.step > state.stage_step0:
@@ -191,8 +200,6 @@ def run_steps(state: RunState, max_steps: int | None = None) -> RunState:
             bar.set_postfix(stage=rec["stage"], loss=f"{rec['loss']:.3f}")
             state.log(rec)
         _validate_step(state, warming, bar)
-    bar.close()
-    return state
 
 
 def finish_run(state: RunState, dump_params: bool = False) -> Path:
