@@ -117,3 +117,26 @@ def test_a_malformed_manifest_is_a_clear_error(tmp_path, monkeypatch, manifest, 
     assert status()["datasets"]["tiny"].startswith("error: ")
 
 
+
+
+def test_a_file_linked_outside_is_named_and_blocks_only_its_split(tmp_path):
+    """A dataset file that is a symbolic link to a place outside the folder: the manifest loads
+    (it is not damaged), the linked object is refused by name as a link, the other split's
+    objects still load."""
+    root, entries = _folder(tmp_path / "inner")
+    outside = tmp_path / "outside.npz"
+    train = root / entries[0]["file"]
+    outside.write_bytes(train.read_bytes())
+    train.unlink()
+    train.symlink_to(outside)
+    assert M.load_manifest(root)["objects"] == entries
+    with pytest.raises(ValueError, match=r"is a symbolic link to .*outside\.npz, outside the "
+                                         r"dataset folder"):
+        M.load_object(root, entries[0])
+    assert M.load_object(root, entries[1])["occupancy"].shape == (3, 3)
+
+
+def test_a_dataset_root_that_is_a_file_is_named(tmp_path):
+    (tmp_path / "root").write_text("not a folder")
+    with pytest.raises(ValueError, match="is a file, not a folder"):
+        data.build("tiny", tmp_path / "root")

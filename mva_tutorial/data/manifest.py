@@ -63,17 +63,28 @@ def built_splits(root: str | os.PathLike) -> set[str]:
 ENTRY_KEYS = ("object_id", "category", "split", "file", "sha256")
 
 
-def object_path(root: str | os.PathLike, entry: dict) -> Path:
-    """The file of a manifest entry: ``root / entry["file"]``; ``ValueError`` for a path that
-    is absolute or leads outside ``root`` (a manifest never points elsewhere)."""
+def _entry_file(root, entry) -> str:
+    """The entry's ``file``, checked as written: relative, inside ``root`` (no ``..``)."""
     rel = entry.get("file") if isinstance(entry, dict) else None
     if not isinstance(rel, str) or not rel or Path(rel).is_absolute():
         raise ValueError(f"manifest entry {entry!r:.120} of {root} has no relative 'file' path")
+    if os.path.normpath(rel).split(os.sep)[0] == os.pardir:
+        raise ValueError(f"manifest entry file {rel!r} leads outside the dataset folder {root}; "
+                         "the manifest is damaged: delete it and rebuild")
+    return rel
+
+
+def object_path(root: str | os.PathLike, entry: dict) -> Path:
+    """The file of a manifest entry: ``root / entry["file"]``; ``ValueError`` for a path that
+    is absolute or leads outside ``root`` as written (a damaged manifest), or a file that is a
+    symbolic link to a place outside ``root`` (named as such: the manifest is fine)."""
+    rel = _entry_file(root, entry)
     base = Path(root).resolve()
     path = (base / rel).resolve()
     if not path.is_relative_to(base):
-        raise ValueError(f"manifest entry file {rel!r} leads outside the dataset folder {root}; "
-                         "the manifest is damaged: delete it and rebuild")
+        raise ValueError(f"dataset file {base / rel} is a symbolic link to {path}, outside the "
+                         f"dataset folder {root}; a dataset reads only its own files: replace "
+                         "the link by the file, or delete it and rebuild that object")
     return base / rel
 
 
@@ -94,7 +105,7 @@ def check_manifest(manifest, path: str | os.PathLike) -> dict:
         if o["split"] not in SPLITS:
             raise ValueError(f"{path} is malformed: object entry {i} has split {o['split']!r}, "
                              f"not one of {SPLITS}; {fix}")
-        object_path(Path(path).parent, o)
+        _entry_file(Path(path).parent, o)  # as written; links are checked per split, on use
     return manifest
 
 

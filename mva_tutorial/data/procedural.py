@@ -137,6 +137,9 @@ def build(config: str | DatasetConfig = "small", out: str | os.PathLike | None =
     if bad:
         raise ValueError(f"unknown splits {sorted(bad)}; choose from {SPLITS}")
     out = dataset_root(cfg, out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"dataset root {out} is a file, not a folder; pass a folder (or move "
+                         "the file away)")
     out.mkdir(parents=True, exist_ok=True)
     have = ({o["object_id"]: o for o in check_manifest_config(out, cfg)["objects"]}
             if (out / "manifest.json").exists() else {})
