@@ -36,8 +36,10 @@ def run_record(checkpoint: str | os.PathLike) -> dict:
     ``"1-5"``), ``n_novel``, ``warmup_steps``, ``joint_steps``, ``step`` (the checkpoint's:
     the selected one where the run selected), ``occlusion``, ``cpu`` (the CPU capability the
     log's start records, joined by ``+`` over a resumed run's pieces, ``"?"`` where it records
-    none), ``minutes`` (the log's wall time over all pieces, None without a log) and
-    ``selected`` (``{stage: step}`` of the log's ``selected`` events).
+    none), ``minutes`` (the log's wall time over all pieces, None without a log),
+    ``selected`` (``{stage: step}`` of the log's ``selected`` events) and ``uniform_types``
+    (the warm-up steps with the type probabilities held uniform: the step of the log's
+    ``types_compete`` event, 0 without one; the type schedule, DESIGN.md section 7).
     """
     path = Path(checkpoint)
     ckpt = read_checkpoint(path)
@@ -63,6 +65,7 @@ def run_record(checkpoint: str | os.PathLike) -> dict:
         "minutes": None if "seconds" not in done else round(done["seconds"] / 60, 1),
         "selected": {r["selected_stage"]: r["step"] for r in log
                      if r.get("event") == "selected"},
+        "uniform_types": next((r["step"] for r in log if r.get("event") == "types_compete"), 0),
     }
 
 
@@ -77,9 +80,10 @@ def records_markdown(records: Sequence[dict]) -> str:
 
     >>> table = records_markdown([{"method": "ours", "train_views": "4", "n_novel": 5,
     ...     "warmup_steps": 5000, "joint_steps": 2000, "step": 6750, "occlusion": "ray",
-    ...     "cpu": "AVX2", "minutes": 51.0, "selected": {"warmup": 5000, "joint": 6750}}])
+    ...     "cpu": "AVX2", "minutes": 51.0, "selected": {"warmup": 5000, "joint": 6750},
+    ...     "uniform_types": 3000}])
     >>> print(table.splitlines()[-1])  # under the header and its rule
-    | ours | 4 | 5 | 5000 | 2000 | 6750 | ray | AVX2 | 51.0 |
+    | ours | 4 | 5 | 5000 (3000 with P uniform) | 2000 | 6750 | ray | AVX2 | 51.0 |
     """
     if not records:
         return ""
@@ -88,7 +92,9 @@ def records_markdown(records: Sequence[dict]) -> str:
     lines = [head, "|---" * 9 + "|"]
     for r in records:
         minutes = "-" if r["minutes"] is None else f"{r['minutes']:.1f}"
+        uniform = r.get("uniform_types") or 0
+        warm = f"{r['warmup_steps']}" + (f" ({uniform} with P uniform)" if uniform else "")
         lines.append(f"| {r['method']} | {r['train_views']} | {r['n_novel']} | "
-                     f"{r['warmup_steps']} | {r['joint_steps']} | {r['step']} | "
+                     f"{warm} | {r['joint_steps']} | {r['step']} | "
                      f"{r['occlusion']} | {r['cpu']} | {minutes} |")
     return "\n".join(lines)
