@@ -38,13 +38,15 @@ prints this table; the figures and the CPU are in docs/performance.md): a method
 steps gets more of them. 3D-R2N2 has no warm-up stage."""
 
 UNIFORM_TYPES = 0.6
-"""The share of the warm-up with f_theta's type probabilities held uniform, in the presets.
+"""The share of the warm-up with f_theta's type probabilities held uniform in the type
+schedule (``--uniform-types 0.6``; DESIGN.md section 7; the paper gives none).
 
-The type schedule (DESIGN.md section 7; the paper gives none): for the first
-``round(uniform_types * pretrain_steps)`` warm-up steps, L_c and L_s see ``P^g = 1 / G`` for
-every type, so all G coordinate heads learn at the same weight and none is given up early;
-then the probability head starts from zero (``P`` uniform) and the types compete on the
-objective L_c + w_s L_s as it stands (``experiments/type_schedule.py`` measured it)."""
+For the first ``round(uniform_types * pretrain_steps)`` warm-up steps, L_c and L_s see
+``P^g = 1 / G`` for every type, so all G coordinate heads learn at the same weight and none is
+given up early; then the probability head starts from zero (``P`` uniform) and the types
+compete on the objective L_c + w_s L_s as it stands (``experiments/type_schedule.py``
+measured it). The presets keep the plain warm-up (``uniform_types = 0``), the recipe of the
+shipped checkpoints."""
 
 MODEL_SIZES = ("default", "tiny")  # the sizes mva_tutorial.methods.model_config takes
 
@@ -136,11 +138,9 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
-                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items()),
-                      uniform_types=UNIFORM_TYPES),
+                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items())),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
-                   batch_size=2, val_every=10, val_objects=8, lr=1e-3,
-                   uniform_types=UNIFORM_TYPES),
+                   batch_size=2, val_every=10, val_objects=8, lr=1e-3),
 }
 PRESET_ALIASES: dict[str, str] = {"small": "reduced"}  # alias -> preset name
 
@@ -219,7 +219,7 @@ class TrainConfig:
     detach_coords: bool = True
     weights: dict | None = None  # loss term -> weight; None: the method's defaults
     types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
-    uniform_types: float = 0.0  # share of the warm-up with P held uniform (UNIFORM_TYPES)
+    uniform_types: float = 0.0  # share of the warm-up with P held uniform (0.6: UNIFORM_TYPES)
     fast: bool = True  # the fast path (mva_tutorial.fast.fast_step); --no-fast: the plain one
     select: bool = True  # each stage ends with its best validated state (mva_tutorial.selection)
 
@@ -252,8 +252,10 @@ def uniform_type_steps(cfg: TrainConfig) -> int:
     """The warm-up steps of ``cfg`` with the type probabilities held uniform: the first
     ``round(cfg.uniform_types * cfg.pretrain_steps)``.
 
-    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))
+    >>> uniform_type_steps(TrainConfig.from_preset("reduced", uniform_types=UNIFORM_TYPES))
     3000
+    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))  # the presets' plain warm-up
+    0
     """
     return int(round(check_fraction(cfg.uniform_types, "uniform_types") * cfg.pretrain_steps))
 
