@@ -20,7 +20,8 @@ in a resume file (or a checkpoint), on the validation split, with L_s weighted 1
 ``head FILE [--steps N]``: from the f_theta of a resume file (the end of the uniform part),
 the probability head zeroed and trained alone on L_c + L_s, the rest frozen, then the audit::
 
-    python experiments/type_schedule.py head runs/ours_uniform_end.pt --steps 500
+    python experiments/type_schedule.py head runs/ours_uniform_end.pt --steps 500 \
+        > experiments/type_schedule_head_only.log
 
 ``warmup --uniform-types F``: a warm-up-only run (``--steps 0``) with that share of the
 warm-up with P held uniform (0: the plain warm-up), then its audit::
