@@ -20,6 +20,7 @@ from .symmetry import (
     nearest_in_closure,
     spurious_loss,
 )
+from .type_report import encode_types
 
 
 @torch.no_grad()
@@ -30,10 +31,7 @@ def predict_types(model, rgb: torch.Tensor, mask: torch.Tensor) -> dict[str, tor
     probable type per pixel, -1 on background) and ``best_coords (K, 3, H, W)`` (its
     coordinate, centred canonical).
     """
-    sizes = check_shape(rgb, "rgb", ("K", 3, "H", "W"))
-    check_shape(mask, "mask", ("K", 1, "H", "W"), sizes)
-    model.eval()
-    out = model.encoder(rgb, mask.to(rgb.dtype))
+    out = encode_types(model, rgb, mask)  # shapes checked there
     probs, coords = out["probs"], out["coords"]
     best = probs.argmax(1)  # (K, H, W)
     idx = best[:, None, None].expand(-1, 1, 3, -1, -1)

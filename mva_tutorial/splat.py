@@ -29,7 +29,7 @@ from collections.abc import Sequence
 
 import torch
 
-from ._scatter import single_thread, splat_rows
+from ._scatter import single_thread, splat_rows, uses_wide_buffer
 from ._validate import (
     as_float_mask,
     check_finite,
@@ -47,7 +47,7 @@ from .pixels import foreground_index, gather_pixels
 from .symmetry import TYPES, check_types, closure, closure_size
 
 __all__ = ["EPS", "aggregate", "cell_weights", "hat_weight", "lift", "sample_volume",
-           "splat_points", "splat_points_reference", "to_grid_sample_coords"]
+           "splat_points", "splat_points_reference", "to_grid_sample_coords", "uses_wide_buffer"]
 
 EPS = 1e-6
 """Floor of the view-summed weight W in :func:`aggregate` (cells with less read as empty)."""
