@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import copy
 import importlib.util
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -197,6 +198,15 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--written", default=None,
                    help="CSV student,grade_id,points of the hand-graded written answers")
     g.add_argument("--source", default=str(MASTER_DIR), help="folder of the master notebooks")
+    g.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 1)),
+                   help="students graded at once (default: the number of cores)")
+    g.add_argument("--isolation", default="auto", choices=("auto", "namespaces", "limits"),
+                   help="how the students' code is isolated (docs/course.md; default auto)")
+    g.add_argument("--secret", default=None,
+                   help="file holding the instructor's secret for the hidden cases (default: "
+                        "the environment variable MVA_GRADER_SECRET, else none)")
+    g.add_argument("--resume", action="store_true",
+                   help="keep the students --out already holds in full (a killed run)")
     args = parser.parse_args(argv)
     if args.command == "grade":
         return _grade_main(args)
@@ -204,6 +214,10 @@ def main(argv: list[str] | None = None) -> int:
                                                 if k.strip()]
     try:
         infos = build(args.out, keys, args.source)
+    except OSError as exc:
+        print(f"error: cannot write the student notebooks to {args.out}: "
+              f"{exc.strerror or exc}; choose a folder you can write", file=sys.stderr)
+        return 2
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -227,17 +241,36 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _secret(path: str | None) -> bytes | None:
+    if path is not None:
+        try:
+            return Path(path).read_bytes().strip()
+        except OSError as exc:
+            raise ValueError(f"--secret {path}: {exc.strerror or exc}") from None
+    value = os.environ.get("MVA_GRADER_SECRET")
+    return value.encode() if value else None
+
+
 def _grade_main(args) -> int:
     from .grading import grade, totals
+    from .grading_sandbox import isolation, isolation_warning
+
+    def progress(student, rows, done, total):
+        (points, most, pending), = totals(rows).values()
+        more = f", {pending} written answers to grade by hand" if pending else ""
+        print(f"  [{done}/{total}] {student}: {points:g} / {most:g}{more}", flush=True)
 
     try:
-        rows = grade(args.submissions, args.out, args.source, args.timeout, args.written)
+        mode = isolation(args.isolation)
+        warning = isolation_warning(mode)
+        if warning:
+            print(warning, file=sys.stderr)
+        rows = grade(args.submissions, args.out, args.source, args.timeout, args.written,
+                     jobs=args.jobs, isolation=mode, secret=_secret(args.secret),
+                     resume=args.resume, progress=progress)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    for student, (points, most, pending) in totals(rows).items():
-        more = f", {pending} written answers to grade by hand" if pending else ""
-        print(f"  {student}: {points:g} / {most:g}{more}")
     print(f"wrote {len(rows)} rows to {args.out}")
     return 0
 

@@ -21,22 +21,27 @@ student and graded cell; ``points`` is empty for a written answer still to grade
 
 from __future__ import annotations
 
+import ast
 import csv
 import io
-import json
-import subprocess
-import sys
+import os
+import shutil
 import tempfile
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
 
 from ._validate import atomic_write_text
+from .grading_exercise import free_names, grade_exercise
+from .grading_sandbox import isolation as isolation_mode
+from .grading_sandbox import stage_package
 from .markers import MARKDOWN_STUB, MASTER_DIR, nbgrader_meta, strip_solution
 
 COLUMNS = ("student", "grade_id", "points", "max_points", "message")
-RESULT = "@@mva-grade@@ "  # the line of the subprocess's stdout that carries its result
+MAX_NOTEBOOK_BYTES = 20 * 2**20  # a submitted notebook larger than this is refused
 
 
 @dataclass(frozen=True)
@@ -80,63 +85,6 @@ def _norm(text: str) -> str:
     return "\n".join(line.rstrip() for line in text.strip().splitlines())
 
 
-def run_exercise(solution: str, check: str, timeout: float = 60.0) -> tuple[bool, str]:
-    """Run ``solution`` then ``check`` in a fresh Python with a time limit: (passed, message)."""
-    job = json.dumps({"solution": solution, "check": check})
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            res = subprocess.run([sys.executable, "-m", "mva_tutorial.grading"], input=job,
-                                 capture_output=True, text=True, timeout=timeout, cwd=tmp)
-        except subprocess.TimeoutExpired:
-            return False, f"time limit of {timeout:g} s exceeded"
-    lines = [ln for ln in res.stdout.splitlines() if ln.startswith(RESULT)]
-    if not lines:
-        tail = (res.stderr.strip().splitlines() or ["no output"])[-1]
-        return False, f"the exercise's process ended without a result (exit {res.returncode}): " \
-                      f"{tail[:300]}"
-    out = json.loads(lines[-1][len(RESULT):])
-    return bool(out["passed"]), str(out["message"])
-
-
-def _snapshot() -> dict:
-    return {(name, key): id(value) for name, mod in list(sys.modules.items())
-            if mod is not None and (name == "mva_tutorial" or name.startswith("mva_tutorial."))
-            for key, value in list(vars(mod).items())}
-
-
-def _child() -> int:
-    """The subprocess: the student's cell, then the master's check cell."""
-    import contextlib
-
-    import torch
-
-    from . import checks  # noqa: F401  (imported before the student's code runs)
-
-    torch.set_num_threads(1)
-    job = json.loads(sys.stdin.read())
-    before = _snapshot()
-    ns: dict = {"__name__": "__main__"}
-    passed, message = False, ""
-    captured = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(captured):
-            exec(compile(job["solution"], "<exercise cell>", "exec"), ns)
-        changed = sorted(f"{m}.{k}" for (m, k), v in _snapshot().items()
-                         if (m, k) in before and before[(m, k)] != v)
-        if changed:
-            message = f"the exercise cell changes the package ({', '.join(changed[:3])})"
-        else:
-            with contextlib.redirect_stdout(captured):
-                exec(compile(job["check"], "<check cell>", "exec"), ns)
-            passed = True
-            message = (captured.getvalue().strip().splitlines() or ["passed"])[-1]
-    except BaseException as exc:  # noqa: BLE001  (a student's cell may raise anything)
-        text = str(exc).strip() or type(exc).__name__
-        message = text if isinstance(exc, AssertionError) else f"{type(exc).__name__}: {text}"
-    print(RESULT + json.dumps({"passed": passed, "message": message[:2000]}), flush=True)
-    return 0
-
-
 def _written_scores(path: str | Path | None) -> dict[tuple[str, str], float]:
     if path is None:
         return {}
@@ -144,31 +92,84 @@ def _written_scores(path: str | Path | None) -> dict[tuple[str, str], float]:
         return {(r["student"], r["grade_id"]): float(r["points"]) for r in csv.DictReader(f)}
 
 
+def _defines(cell) -> set[str]:
+    try:
+        tree = ast.parse(cell.source)
+    except SyntaxError:
+        return set()
+    return {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+
+
+def find_cell(cells: list, item: Item, names: list[str]) -> tuple[int | None, str]:
+    """The index of the student's cell for ``item`` and a warning ('' when none).
+
+    A ``grade_id`` found several times (a cell duplicated in Jupyter) is graded on the last
+    copy that is not the handed-out stub; an exercise whose cell lost its nbgrader metadata
+    is found by the function its check takes (``names``)."""
+    hits = [i for i, c in enumerate(cells) if nbgrader_meta(c).get("grade_id") == item.grade_id]
+    if len(hits) > 1:
+        worked = [i for i in hits if _norm(cells[i].source) != _norm(item.stub)] or hits
+        return worked[-1], (f"grade_id {item.grade_id!r} is in {len(hits)} cells; graded cell "
+                            f"{worked[-1] + 1}, the last that is not the stub")
+    if hits:
+        return hits[0], ""
+    if item.kind == "code":
+        for i, c in enumerate(cells):
+            if c.cell_type == "code" and not nbgrader_meta(c) and _defines(c) & set(names):
+                return i, (f"no cell has grade_id {item.grade_id!r} (its metadata was lost); "
+                           f"graded cell {i + 1}, which defines "
+                           f"{', '.join(sorted(_defines(c) & set(names)))}")
+    return None, ""
+
+
+def read_submission(path: Path) -> list | str:
+    """The cells of a student's notebook, or the reason it is refused (a message)."""
+    name = path.name
+    if path.is_symlink():
+        return f"{name} is a symbolic link: hand in the notebook file itself"
+    if not path.exists():
+        return f"{name} is not in the submission"
+    if not path.is_file():
+        return f"{name} is not a file"
+    size = path.stat().st_size
+    if size > MAX_NOTEBOOK_BYTES:
+        return (f"{name} is {size / 2**20:.0f} MB, over the limit of "
+                f"{MAX_NOTEBOOK_BYTES / 2**20:.0f} MB: clear its outputs and hand it in again")
+    try:
+        nb = nbformat.read(path, as_version=4)
+        nbformat.validate(nb)
+    except Exception as exc:  # noqa: BLE001  (any unreadable file)
+        return f"{name} is not a notebook nbformat can read: {str(exc)[:200]}"
+    return nb.cells
+
+
 def grade_student(folder: Path, items: list[Item], timeout: float = 60.0,
-                  written: dict | None = None) -> list[dict]:
-    """The rows of one student (``folder`` holds their notebooks)."""
-    written = written or {}
+                  written: dict | None = None, mode: str = "limits",
+                  stage: dict | None = None, hide: list | None = None) -> list[dict]:
+    """The rows of one student (``folder`` holds their notebooks); ``stage`` maps exercise ids
+    to the staged packages (:func:`.grading_sandbox.stage_package`), made here if absent."""
+    written, stage, hide = written or {}, stage if stage is not None else {}, hide or []
     rows, notebooks = [], {}
+    refused = f"the submission folder {folder.name} is a symbolic link" \
+        if folder.is_symlink() else ""
     for item in items:
         row = {"student": folder.name, "grade_id": item.grade_id, "points": 0.0,
-               "max_points": item.points, "message": ""}
+               "max_points": item.points, "message": refused}
         rows.append(row)
-        path = folder / item.notebook
+        if refused:
+            continue
         if item.notebook not in notebooks:
-            try:
-                notebooks[item.notebook] = nbformat.read(path, as_version=4).cells
-            except FileNotFoundError:
-                notebooks[item.notebook] = f"{item.notebook} is not in the submission"
-            except Exception as exc:  # noqa: BLE001  (any unreadable file)
-                notebooks[item.notebook] = f"{item.notebook} cannot be read: {exc}"
+            notebooks[item.notebook] = read_submission(folder / item.notebook)
         cells = notebooks[item.notebook]
         if isinstance(cells, str):
             row["message"] = cells
             continue
-        cell = next((c for c in cells if nbgrader_meta(c).get("grade_id") == item.grade_id), None)
-        if cell is None:
+        names = free_names(item.check) if item.kind == "code" else []
+        index, warning = find_cell(cells, item, names)
+        if index is None:
             row["message"] = f"no cell with grade_id {item.grade_id!r} in {item.notebook}"
             continue
+        cell = cells[index]
         if item.kind == "written":
             answer = _norm(cell.source)
             if not answer or answer in (_norm(item.stub), _norm("\n".join(MARKDOWN_STUB))):
@@ -183,32 +184,133 @@ def grade_student(folder: Path, items: list[Item], timeout: float = 60.0,
         if _norm(cell.source) == _norm(item.stub):
             row["message"] = "not attempted (the cell is the handed-out stub)"
             continue
-        passed, message = run_exercise(cell.source, item.check, timeout)
-        row["points"] = item.points if passed else 0.0
-        row["message"] = message
+        earlier = [find_cell(cells, it, free_names(it.check))[0] for it in items
+                   if it.notebook == item.notebook and it.kind == "code"]
+        order = sorted({i for i in earlier if i is not None and i < index}) + [index]
+        if item.grade_id not in stage:
+            stage[item.grade_id] = _stage(item.grade_id)
+        outcome = grade_exercise([cells[i].source for i in order], item.check, item.grade_id,
+                                 timeout, mode, stage[item.grade_id], hide)
+        row["points"] = item.points if outcome.passed else 0.0
+        row["message"] = "; ".join([outcome.message, *filter(None, [warning]),
+                                    *outcome.warnings])
     return rows
 
 
-def grade(submissions: str | Path, out: str | Path, source: str | Path = MASTER_DIR,
-          timeout: float = 60.0, written: str | Path | None = None) -> list[dict]:
-    """Grade every student folder of ``submissions``; write and return the rows of ``out``."""
-    submissions = Path(submissions)
-    if not submissions.is_dir():
-        raise ValueError(f"{submissions} is not a folder of student folders")
-    students = sorted(p for p in submissions.iterdir() if p.is_dir()
-                      and not p.name.startswith("."))
-    if not students:
-        raise ValueError(f"{submissions} holds no student folder")
-    items = course_items(source)
-    scores = _written_scores(written)
-    rows = [r for s in students for r in grade_student(s, items, timeout, scores)]
+def _stage(exercise: str) -> Path:
+    from .checks import FORBIDDEN
+
+    root = Path(tempfile.mkdtemp(prefix=f"mva-stage-{exercise}-"))
+    os.chmod(root, 0o755)
+    return stage_package(root, list(FORBIDDEN.get(exercise, ())))
+
+
+def escape_cell(value: object) -> object:
+    """A CSV cell a spreadsheet shows as text: a leading ``= + - @``, tab or CR gets a ``'``.
+
+    >>> escape_cell("=HYPERLINK(1)"), escape_cell("alice"), escape_cell(3.0)
+    ("'=HYPERLINK(1)", 'alice', 3.0)
+    """
+    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + value
+    return value
+
+
+def write_rows(out: Path, rows: list[dict]) -> None:
+    """Write ``rows`` to the CSV ``out`` at once (a temporary file, then a rename)."""
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
     writer.writeheader()
     for r in rows:
-        writer.writerow({**r, "points": r["points"] if r["points"] == "" else f"{r['points']:g}",
-                         "max_points": f"{r['max_points']:g}"})
-    atomic_write_text(Path(out), buf.getvalue())
+        writer.writerow({"student": escape_cell(r["student"]), "grade_id": r["grade_id"],
+                         "points": r["points"] if r["points"] == "" else f"{r['points']:g}",
+                         "max_points": f"{r['max_points']:g}",
+                         "message": escape_cell(str(r["message"]))})
+    atomic_write_text(out, buf.getvalue())
+
+
+def check_out(out: Path) -> None:
+    """Refuse an ``--out`` that cannot be written, before any grading."""
+    if out.is_dir():
+        raise ValueError(f"--out {out} is a folder; give the path of the CSV to write")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise ValueError(f"--out {out}: the folder {parent} does not exist; create it first")
+    try:
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=".mva-grade-check-"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--out {out}: cannot write in {parent} ({exc.strerror}); choose a "
+                         "writable folder") from None
+
+
+def _resumed(out: Path, items: list[Item]) -> dict[str, list[dict]]:
+    """Rows of ``out`` per student whose every item is there (a killed run's finished work)."""
+    if not out.is_file():
+        return {}
+    with open(out, newline="") as f:
+        reader = csv.DictReader(f)
+        if tuple(reader.fieldnames or ()) != COLUMNS:
+            return {}
+        done: dict[str, list[dict]] = {}
+        for r in reader:
+            done.setdefault(r["student"], []).append(
+                {**r, "points": "" if r["points"] == "" else float(r["points"]),
+                 "max_points": float(r["max_points"])})
+    want = {it.grade_id for it in items}
+    return {s: rs for s, rs in done.items() if {r["grade_id"] for r in rs} == want}
+
+
+def grade(submissions: str | Path, out: str | Path, source: str | Path = MASTER_DIR,
+          timeout: float = 60.0, written: str | Path | None = None, jobs: int = 1,
+          isolation: str = "auto", secret: bytes | None = None, resume: bool = False,
+          progress=None) -> list[dict]:
+    """Grade every student folder of ``submissions`` into the CSV ``out``; return the rows.
+
+    ``out`` is checked before grading and rewritten after each student (``resume=True`` keeps
+    the students a killed run finished). ``jobs`` students are graded at once.
+    """
+    from .checks.core import set_hidden_secret
+
+    submissions, out = Path(submissions), Path(out)
+    if not submissions.is_dir():
+        raise ValueError(f"{submissions} is not a folder of student folders")
+    check_out(out)
+    students = sorted(p for p in submissions.iterdir()
+                      if (p.is_dir() or p.is_symlink()) and not p.name.startswith("."))
+    if not students:
+        raise ValueError(f"{submissions} holds no student folder")
+    items = course_items(source)
+    scores = _written_scores(written)
+    mode = isolation_mode(isolation)
+    hide = [submissions.resolve(), Path(source).resolve(), out.resolve()]
+    done = _resumed(out, items) if resume else {}
+    set_hidden_secret(secret)
+    stage: dict[str, Path] = {}
+    for it in items:
+        if it.kind == "code":
+            stage[it.grade_id] = _stage(it.grade_id)
+    results: dict[str, list[dict]] = {s.name: done[s.name] for s in students if s.name in done}
+    lock = threading.Lock()
+
+    def one(folder: Path) -> None:
+        rows = grade_student(folder, items, timeout, scores, mode, stage, hide)
+        with lock:
+            results[folder.name] = rows
+            write_rows(out, [r for s in students if s.name in results for r in results[s.name]])
+            if progress is not None:
+                progress(folder.name, rows, len(results), len(students))
+
+    try:
+        todo = [s for s in students if s.name not in results]
+        with ThreadPoolExecutor(max_workers=max(1, int(jobs))) as pool:
+            list(pool.map(one, todo))
+    finally:
+        set_hidden_secret(None)
+        for path in stage.values():
+            shutil.rmtree(path, ignore_errors=True)
+    rows = [r for s in students for r in results[s.name]]
+    write_rows(out, rows)
     return rows
 
 
@@ -225,5 +327,3 @@ def totals(rows: list[dict]) -> dict[str, tuple[float, float, int]]:
     return {k: (v[0], v[1], v[2]) for k, v in out.items()}
 
 
-if __name__ == "__main__":
-    sys.exit(_child())

@@ -18,8 +18,39 @@ import numpy as np
 import torch
 
 HIDDEN_SEED = 1000
-"""``check_x(fn, hidden=True)`` draws its random cases from seeds shifted by this: the hidden
-tests of the graded copies (other inputs than the ones a student sees)."""
+"""``check_x(fn, hidden=True)`` draws its random cases from seeds shifted by this when no
+instructor's secret is set (:func:`set_hidden_secret`): other inputs than the ones a student
+sees, but known to anyone who reads the package."""
+
+_SECRET_OFFSET: list[int] = []
+
+
+def set_hidden_secret(secret: bytes | None) -> None:
+    """Derive the hidden cases' seed shift from an instructor's ``secret`` (``None``: back to
+    :data:`HIDDEN_SEED`). The grader calls it with ``--secret FILE`` or
+    ``MVA_GRADER_SECRET``; the package holds no secret, so its hidden cases cannot be
+    computed ahead from the package alone.
+
+    >>> set_hidden_secret(b"course 2027"); hidden_seed(True) != HIDDEN_SEED
+    True
+    >>> set_hidden_secret(None); hidden_seed(True), hidden_seed(False)
+    (1000, 0)
+    """
+    import hashlib
+
+    _SECRET_OFFSET.clear()
+    if secret is not None:
+        if not secret:
+            raise ValueError("the grading secret is empty: put a long random string in it")
+        digest = hashlib.sha256(b"mva-tutorial hidden cases\0" + bytes(secret)).digest()
+        _SECRET_OFFSET.append(2000 + int.from_bytes(digest[:6], "big"))
+
+
+def hidden_seed(hidden: bool) -> int:
+    """The seed shift of the hidden cases (0 for the visible ones)."""
+    if not hidden:
+        return 0
+    return _SECRET_OFFSET[0] if _SECRET_OFFSET else HIDDEN_SEED
 
 
 class CheckFailed(AssertionError):

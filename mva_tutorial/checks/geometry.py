@@ -10,7 +10,7 @@ import torch
 from .. import camera
 from ..models.renderer import ray_depths, ray_points
 from ..splat import aggregate, lift
-from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed, unpack
+from .core import CheckFailed, Mistake, compare, describe, hidden_seed, passed, unpack
 from .guard import call
 
 
@@ -30,7 +30,7 @@ def check_project_points(fn: Callable, hidden: bool = False) -> None:
     """Check ``fn(points (B, N, 3), K (B, 3, 3), cam2world (B, 4, 4)) -> (uv (B, N, 2),
     depth (B, N))``, the pinhole projection of world points, against :func:`camera.project`."""
     check = "check_project_points"
-    g = torch.Generator().manual_seed(11 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(11 + hidden_seed(hidden))
     K1, T1 = _cameras(g, 1, 64)
     K3, T3 = _cameras(g, 3, 32)
     cases = [("the origin", torch.zeros(1, 1, 3, dtype=torch.float64), K1, T1),
@@ -72,7 +72,7 @@ def check_nocs_from_depth(fn: Callable, hidden: bool = False) -> None:
     nocs (B, H, W, 3)``: each foreground pixel centre unprojected to the world (canonical)
     point it sees, plus 0.5 (NOCS in [0, 1]^3), and 0 on the background."""
     check = "check_nocs_from_depth"
-    g = torch.Generator().manual_seed(12 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(12 + hidden_seed(hidden))
     cases = []
     for case, b, h in (("one 8 x 8 view", 1, 8), ("two 6 x 6 views", 2, 6),
                        ("float32, three 4 x 4 views", 3, 4)):
@@ -108,7 +108,7 @@ def check_ray_points(fn: Callable, hidden: bool = False) -> None:
     for ``image_size`` pixels and rays through the centres of a ``grid x grid`` image,
     against :func:`models.renderer.ray_points`."""
     check = "check_ray_points"
-    g = torch.Generator().manual_seed(13 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(13 + hidden_seed(hidden))
     K1, T1 = _cameras(g, 1, 64)
     K2, T2 = _cameras(g, 2, 32)
     cases = [("one camera, 4 x 4 rays of a 64-pixel image, 3 depths", K1, T1, 4,
@@ -149,7 +149,7 @@ def check_dnp_lift(fn: Callable, hidden: bool = False) -> None:
     DnP's lifting, each foreground pixel unprojected with its depth and its view's camera and
     splatted (no symmetry), the views averaged (eq. 5)."""
     check = "check_dnp_lift"
-    g = torch.Generator().manual_seed(14 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(14 + hidden_seed(hidden))
     cases = []
     for case, b, k, c, h, r in (("one view", 1, 1, 2, 6, 4), ("two objects, three views", 2, 3,
                                                              3, 6, 5),

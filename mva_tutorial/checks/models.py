@@ -12,7 +12,7 @@ from ..grid import cell_centers_1d
 from ..models.heads import OccupancyHead, occupancy_loss
 from ..splat import lift, splat_points
 from ..symmetry import TYPES, closure
-from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed, unpack
+from .core import CheckFailed, Mistake, compare, describe, hidden_seed, passed, unpack
 from .guard import call
 
 
@@ -53,7 +53,7 @@ def check_lift(fn: Callable, hidden: bool = False) -> None:
     R))``, eqs. 3-4: every foreground pixel's feature splatted at every point of every type's
     closure with weight ``mask * P^g``, against :func:`splat.lift`."""
     check = "check_lift"
-    g = torch.Generator().manual_seed(21 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(21 + hidden_seed(hidden))
     cases = [("one view, identity only", *_lift_inputs(g, 1, 1, ("identity",), 2, 4), 4, 16,
               ("identity",)),
              ("two views, reflect_y and rot4_z", *_lift_inputs(g, 1, 2, ("reflect_y", "rot4_z"),
@@ -98,7 +98,7 @@ def check_occupancy_head(fn: Callable, hidden: bool = False) -> None:
     b2 (1,)) -> logits (B, 1, R, R, R)``: a 3x3x3 convolution (zero padding 1), ReLU, a 1x1x1
     convolution, against :class:`models.heads.OccupancyHead` with those weights."""
     check = "check_occupancy_head"
-    g = torch.Generator().manual_seed(22 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(22 + hidden_seed(hidden))
     cases = []
     for case, b, c, hd, r, dtype in (("one object, C=2, 4 hidden, R=4", 1, 2, 4, 4, torch.float64),
                                      ("two objects, C=3, 5 hidden, R=5", 2, 3, 5, 5, torch.float64),
@@ -133,7 +133,7 @@ def check_occupancy_loss(fn: Callable, hidden: bool = False) -> None:
     binary cross-entropy of the logits, finite for logits of any size, against
     :func:`models.heads.occupancy_loss`."""
     check = "check_occupancy_loss"
-    g = torch.Generator().manual_seed(23 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(23 + hidden_seed(hidden))
     rnd = lambda *s: torch.randn(*s, generator=g, dtype=torch.float64)  # noqa: E731
     occ = lambda *s: torch.rand(*s, generator=g) < 0.3  # noqa: E731
     cases = [("random (2, 1, 4, 4, 4)", rnd(2, 1, 4, 4, 4), occ(2, 4, 4, 4)),
@@ -188,7 +188,7 @@ def check_joint_loss(fn: Callable, hidden: bool = False) -> None:
     ``view`` (L_vs, mean L1 of the rendered novel views) and ``total`` (their weighted sum),
     against :class:`methods.TrainingLoss`'s terms, values and the gradient of ``total``."""
     check = "check_joint_loss"
-    g = torch.Generator().manual_seed(24 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(24 + hidden_seed(hidden))
     ones = dict.fromkeys(JOINT_TERMS, 1.0)
     cases = [("one object, two views, weights 1", *_joint_case(g, 1, 2, 2, 4, 4), ones),
              ("two objects, other weights", *_joint_case(g, 2, 2, 1, 4, 4),

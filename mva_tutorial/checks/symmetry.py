@@ -9,7 +9,7 @@ import torch
 
 from ..grid import cell_centers_torch, sample_distance_field
 from ..symmetry import TYPES, closure, coord_loss, min_closure_distance, spurious_loss
-from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed
+from .core import CheckFailed, Mistake, compare, describe, hidden_seed, passed
 from .guard import call
 
 
@@ -57,7 +57,7 @@ def check_closure(fn: Callable, hidden: bool = False) -> None:
     axis, and ``rot_cont_z`` with ``n = 16`` and ``n = 5``.
     """
     check = "check_closure"
-    g = torch.Generator().manual_seed(0 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(0 + hidden_seed(hidden))
     p1 = torch.tensor([0.3, 0.1, 0.2])
     cases = [(f"one point, {s}", p1, s, 16) for s in TYPES]
     cases += [(f"random (2, 4, 3) float64, {s}",
@@ -101,7 +101,7 @@ def check_cont_distance(fn: Callable, hidden: bool = False) -> None:
     ``target`` to the closure of ``pred`` under ``rot_cont_z``, against
     :func:`symmetry.min_closure_distance`, and that its gradient is finite on the z axis."""
     check = "check_cont_distance"
-    g = torch.Generator().manual_seed(1 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(1 + hidden_seed(hidden))
     rnd = lambda *s: torch.rand(*s, generator=g, dtype=torch.float64) - 0.5  # noqa: E731
     t = rnd(50, 3)
     turned = closure(t, "rot_cont_z", 7)[:, 3]  # t rotated by 3/7 of a turn: distance 0
@@ -178,7 +178,7 @@ def check_coord_loss(fn: Callable, hidden: bool = False) -> None:
     mask (B, 1, H, W)) -> scalar`` (L_c over :data:`TYPES`) against :func:`symmetry.coord_loss`.
     """
     check = "check_coord_loss"
-    g = torch.Generator().manual_seed(2 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(2 + hidden_seed(hidden))
     coords, probs, target, mask = _loss_cases(g)
     onehot = torch.nn.functional.one_hot(torch.arange(12).reshape(1, 3, 4) % 5, 5)
     onehot = onehot.permute(0, 3, 1, 2).double().expand(2, -1, -1, -1)
@@ -222,7 +222,7 @@ def check_spurious_loss(fn: Callable, hidden: bool = False) -> None:
     mask (B, 1, H, W), n=16) -> scalar`` (L_s over :data:`TYPES`) against
     :func:`symmetry.spurious_loss`."""
     check = "check_spurious_loss"
-    g = torch.Generator().manual_seed(3 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(3 + hidden_seed(hidden))
     coords, probs, _, mask = _loss_cases(g)
     field = _sphere_field(8, (0.3, 0.2))
     cases = [("random, masks of unequal size", coords, probs, field, mask, 16),

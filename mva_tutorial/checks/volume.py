@@ -12,7 +12,7 @@ from ..grid import cell_centers_1d
 from ..metrics import THRESHOLDS, iou
 from ..models.renderer import composite
 from ..splat import EPS, aggregate, cell_weights
-from .core import HIDDEN_SEED, CheckFailed, Mistake, compare, describe, passed, unpack
+from .core import CheckFailed, Mistake, compare, describe, hidden_seed, passed, unpack
 from .guard import call
 
 
@@ -29,7 +29,7 @@ def check_cell_weights(fn: Callable, hidden: bool = False) -> None:
     """Check ``fn(points (B, N, 3), R) -> (B, N, R, R, R)``, the dense trilinear weights
     ``prod_d max(0, 1 - R |x_d - c_d|)``, against :func:`splat.cell_weights`."""
     check = "check_cell_weights"
-    g = torch.Generator().manual_seed(4 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(4 + hidden_seed(hidden))
     lo, hi = cell_centers_1d(5, torch.float64)[[0, 4]]
     cases = [
         ("a point on a cell centre", cell_centers_1d(4, torch.float64)[[1, 2, 0]].reshape(1, 1, 3),
@@ -83,7 +83,7 @@ def check_aggregate(fn: Callable, hidden: bool = False) -> None:
     """Check ``fn(v_k (B, K, C, R, R, R), w_k (B, K, 1, R, R, R)) -> (V_bar (B, C, R, R, R),
     W_bar (B, 1, R, R, R))`` (eq. 5, empty cells exactly 0) against :func:`splat.aggregate`."""
     check = "check_aggregate"
-    g = torch.Generator().manual_seed(5 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(5 + hidden_seed(hidden))
     v2, w2 = _view_grids(g, 1, 2, 3, 4, 0.5)
     w2[0, :, :, 0] = 0.0  # the slab i = 0 is empty in both views
     v2[0, :, :, 0] = 0.0
@@ -131,7 +131,7 @@ def check_composite(fn: Callable, hidden: bool = False) -> None:
     (feature (B, C, H, W), weights (B, D, H, W), expected_depth (B, 1, H, W))``, the renderer's
     softmax-over-depth compositing, against :func:`models.renderer.composite`."""
     check = "check_composite"
-    g = torch.Generator().manual_seed(6 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(6 + hidden_seed(hidden))
     rnd = lambda *s: torch.randn(*s, generator=g, dtype=torch.float64)  # noqa: E731
     depths4 = torch.linspace(1.25, 2.75, 4, dtype=torch.float64)
     depths5 = torch.linspace(1.25, 2.75, 5, dtype=torch.float64)
@@ -245,7 +245,7 @@ def check_threshold_iou(fn: Callable, hidden: bool = False) -> None:
     tie), and the mean test IoU at it, with :func:`evaluate.iou` (IoU 1 for two empty grids).
     Probabilities ``(N, R, R, R)`` float, ground truth ``(N, R, R, R)`` bool."""
     check = "check_threshold_iou"
-    g = torch.Generator().manual_seed(7 + HIDDEN_SEED * hidden)
+    g = torch.Generator().manual_seed(7 + hidden_seed(hidden))
     names = ("val_probs", "val_gt", "test_probs", "test_gt", "thresholds")
     cases = _threshold_cases(g)
     for case, args in cases:
