@@ -24,18 +24,18 @@ from __future__ import annotations
 import ast
 import csv
 import io
+import multiprocessing
 import os
 import shutil
 import tempfile
-import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
 
 from ._validate import atomic_write_text
-from .grading_exercise import free_names, grade_exercise
+from .grading_exercise import Outcome, free_names, grade_exercise
 from .grading_sandbox import isolation as isolation_mode
 from .grading_sandbox import stage_package
 from .markers import MARKDOWN_STUB, MASTER_DIR, nbgrader_meta, strip_solution
@@ -197,6 +197,20 @@ def grade_student(folder: Path, items: list[Item], timeout: float = 60.0,
     return rows
 
 
+def run_exercise(cells: list[str] | str, check: str, exercise: str, timeout: float = 60.0,
+                 isolation: str = "auto") -> Outcome:
+    """Grade one exercise from source: ``cells`` (the student's exercise cells in order, the
+    graded one last) in a child, the ``check`` cell here (:func:`.grading_exercise.
+    grade_exercise`); for trying the grader on one answer."""
+    cells = [cells] if isinstance(cells, str) else list(cells)
+    package = _stage(exercise)
+    try:
+        return grade_exercise(cells, check, exercise, timeout, isolation_mode(isolation),
+                              package, [])
+    finally:
+        shutil.rmtree(package, ignore_errors=True)
+
+
 def _stage(exercise: str) -> Path:
     from .checks import FORBIDDEN
 
@@ -291,20 +305,26 @@ def grade(submissions: str | Path, out: str | Path, source: str | Path = MASTER_
         if it.kind == "code":
             stage[it.grade_id] = _stage(it.grade_id)
     results: dict[str, list[dict]] = {s.name: done[s.name] for s in students if s.name in done}
-    lock = threading.Lock()
 
-    def one(folder: Path) -> None:
-        rows = grade_student(folder, items, timeout, scores, mode, stage, hide)
-        with lock:
-            results[folder.name] = rows
-            write_rows(out, [r for s in students if s.name in results for r in results[s.name]])
-            if progress is not None:
-                progress(folder.name, rows, len(results), len(students))
+    def finished(name: str, rows: list[dict]) -> None:
+        results[name] = rows
+        write_rows(out, [r for s in students if s.name in results for r in results[s.name]])
+        if progress is not None:
+            progress(name, rows, len(results), len(students))
 
+    todo = [s for s in students if s.name not in results]
+    args = (items, timeout, scores, mode, stage, hide)
     try:
-        todo = [s for s in students if s.name not in results]
-        with ThreadPoolExecutor(max_workers=max(1, int(jobs))) as pool:
-            list(pool.map(one, todo))
+        if jobs <= 1 or len(todo) <= 1:
+            for folder in todo:
+                finished(folder.name, grade_student(folder, *args))
+        else:  # processes, not threads: a checker's stdout and the guard are per process
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=int(jobs), mp_context=ctx,
+                                     initializer=set_hidden_secret, initargs=(secret,)) as pool:
+                futures = {pool.submit(grade_student, folder, *args): folder for folder in todo}
+                for future in as_completed(futures):
+                    finished(futures[future].name, future.result())
     finally:
         set_hidden_secret(None)
         for path in stage.values():

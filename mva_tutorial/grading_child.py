@@ -127,6 +127,7 @@ def main() -> int:
     job = wire.read_frame(stdin)
     _forbid_library(list(job.get("forbidden", ())))
     _limit(job)
+    wire.write_frame(answers, {"started": True})
     devnull = os.open(os.devnull, os.O_WRONLY)
     sys.stdout.flush()
     sys.stderr.flush()

@@ -111,8 +111,23 @@ def copied_reference(source: str, forbidden: list[str]) -> str | None:
     return None
 
 
+def _ended(child: sandbox.Child) -> str:
+    """Why the child ended, in words (its exit status; the CPU limit as a time limit)."""
+    try:
+        code = child.proc.wait(timeout=5)
+    except Exception:  # noqa: BLE001
+        return "it stopped answering"
+    if code in (-24, 128 + 24, 152):  # SIGXCPU, directly or through unshare
+        return "its CPU time limit was exceeded"
+    if code in (-9, 137):
+        return "it was killed (out of memory or a limit)"
+    return f"exit status {code}"
+
+
 class StudentFunction:
     """The grader's stand-in for a function defined in the child: calls travel as data."""
+
+    runs_elsewhere = True  # the checkers' guard applies in the child, not here
 
     def __init__(self, name: str, child: sandbox.Child, deadline: float):
         self.__name__ = self.__qualname__ = name
@@ -133,9 +148,8 @@ class StudentFunction:
         except TimeoutError:
             raise ExerciseFailed("time limit exceeded") from None
         except (BrokenPipeError, wire.WireError, OSError) as exc:
-            code = self._child.proc.poll()
-            raise ExerciseFailed(f"the exercise's process ended before answering (exit "
-                                 f"{code}): {str(exc)[:200]}") from None
+            raise ExerciseFailed(f"the exercise's process ended before answering: "
+                                 f"{_ended(self._child)}") from None
         if not isinstance(answer, dict):
             raise ExerciseFailed("the exercise's process sent something that is not an answer")
         if answer.get("ok"):
@@ -205,18 +219,23 @@ def grade_exercise(cells: list[str], check: str, exercise: str, timeout: float,
         job = {"cells": cells, "names": names, "forbidden": forbidden,
                "cwd": sandbox.child_job_paths(mode, child.folder),
                "user": list(sandbox.NOBODY),
-               "limits": {**sandbox.LIMITS, "RLIMIT_CPU": int(timeout) + 5}}
+               "limits": {**sandbox.LIMITS, "RLIMIT_CPU": int(timeout + CHILD_START_S)}}
         try:
             wire.write_frame(child.proc.stdin, job)
+            wire.read_frame(child.answers, deadline)  # "started": the limits are in place
+        except (BrokenPipeError, OSError, wire.WireError, TimeoutError):
+            child.proc.kill()
+            err = child.proc.stderr.read().decode(errors="replace").strip().splitlines()
+            return Outcome(False, "the exercise's process did not start "
+                                  f"(exit {child.proc.wait()}): {(err or [''])[-1][:300]}")
+        deadline = time.monotonic() + timeout
+        try:
             ready = wire.read_frame(child.answers, deadline)
         except TimeoutError:
             return Outcome(False, f"time limit of {timeout:g} s exceeded")
         except (BrokenPipeError, OSError, wire.WireError):
-            child.proc.kill()
-            err = child.proc.stderr.read().decode(errors="replace").strip().splitlines()
-            return Outcome(False, "the exercise's process ended before running the cells "
-                                  f"(exit {child.proc.wait()}): {(err or [''])[-1][:300]}")
-        deadline = time.monotonic() + timeout
+            return Outcome(False, "the exercise's process ended while running the cells: "
+                                  f"{_ended(child)}")
         warnings = tuple(
             f"{'the exercise cell' if e['cell'] == len(cells) - 1 else 'an earlier exercise cell'}"
             f" raised {e['type']}: {e['message'][:200]}" for e in ready.get("errors", ()))

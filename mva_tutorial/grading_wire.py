@@ -31,6 +31,7 @@ import os
 import select
 import struct
 import time
+import warnings
 
 import numpy as np
 import torch
@@ -83,7 +84,9 @@ def read_frame(stream, deadline: float | None = None):
     if len(data) < size:
         raise WireError(f"a frame of {size} bytes ended after {len(data)}")
     try:
-        return torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
+        with warnings.catch_warnings():  # a protocol-4 pickle of plain data is fine
+            warnings.simplefilter("ignore", UserWarning)
+            return torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
     except Exception as exc:  # noqa: BLE001  (anything that is not plain data)
         raise WireError(f"a frame that is not plain data: {type(exc).__name__}: "
                         f"{str(exc)[:200]}") from None

@@ -138,8 +138,7 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
-                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items()),
-                      uniform_types=UNIFORM_TYPES),
+                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items())),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
                    batch_size=2, val_every=10, val_objects=8, lr=1e-3),
 }

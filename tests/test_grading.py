@@ -160,17 +160,17 @@ def test_grade_gives_masters_full_marks_unfilled_copies_0_and_a_wrong_one_part(t
 
 
 def test_each_exercise_runs_under_a_time_limit():
-    passed, message = grading.run_exercise("while True:\n    pass\n", "", timeout=3)
-    assert not passed and message == "time limit of 3 s exceeded"
+    res = grading.run_exercise("while True:\n    pass\n", "", "closure", timeout=3)
+    assert not res.passed and res.message == "time limit of 3 s exceeded"
 
 
-def test_an_exercise_cell_that_changes_the_package_scores_0():
+def test_an_exercise_cell_that_changes_the_checker_changes_only_its_own_process():
     src = ("from mva_tutorial import checks\n"
            "checks.check_closure = lambda fn, hidden=False: None\n"
            "def my_closure(p, s, n=16):\n    return p\n")
     check = "from mva_tutorial import checks\n\nchecks.check_closure(my_closure)\n"
-    passed, message = grading.run_exercise(src, check, timeout=120)
-    assert not passed and "changes the package (mva_tutorial.checks.check_closure)" in message
+    res = grading.run_exercise(src, check, "closure", timeout=120)
+    assert not res.passed and "check_closure: wrong closure" in res.message, res.message
 
 
 def test_course_items_weigh_the_course_to_100():

@@ -44,7 +44,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
                        "torch.nn.functional:binary_cross_entropy_with_logits",
                        "torch.nn.functional:binary_cross_entropy",
                        "torch:binary_cross_entropy_with_logits"),
-    "threshold_iou": ("mva_tutorial.metrics:choose_threshold",),
+    "threshold_iou": ("mva_tutorial.metrics:choose_threshold", "mva_tutorial.metrics:iou"),
     "ray_points": ("mva_tutorial.models.renderer:ray_points", "mva_tutorial.camera:camera_rays"),
     "composite": ("mva_tutorial.models.renderer:composite",
                   "mva_tutorial.models.renderer:_composite") + _SOFTMAX,
@@ -133,8 +133,12 @@ def call(check: str, fn: Callable, args: Sequence, case: str, names: Sequence[st
         raise CheckFailed(f"{check}: expected your function, got {type(fn).__name__} {fn!r}")
     fname = getattr(fn, "__name__", "your function")
     used: list[str] = []
+    # a function that runs in another process (the grader's proxy of a student's function)
+    # is guarded there: patching this process would only race with other checks
+    guard = contextlib.nullcontext([]) if getattr(fn, "runs_elsewhere", False) else \
+        forbid(check.removeprefix("check_"), fn)
     try:
-        with forbid(check.removeprefix("check_"), fn) as used:
+        with guard as used:
             result = fn(*clone_args(args))
     except NotImplementedError:
         if used:
