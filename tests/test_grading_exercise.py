@@ -20,7 +20,8 @@ from mva_tutorial.grading_sandbox import isolation
 ROOT = Path(__file__).resolve().parents[1]
 MASTERS = ROOT / "notebooks"
 CHECK = "from mva_tutorial import checks\n\nchecks.check_{0}({1})\n"
-HIDDEN = CHECK + "### BEGIN HIDDEN TESTS\nchecks.check_{0}({1}, hidden=True)\n### END HIDDEN TESTS\n"
+HIDDEN = CHECK + ("### BEGIN HIDDEN TESTS\nchecks.check_{0}({1}, hidden=True)\n"
+                  "### END HIDDEN TESTS\n")
 NAMESPACES = isolation("auto") == "namespaces"
 needs_namespaces = pytest.mark.skipif(not NAMESPACES, reason="needs root and unshare")
 
