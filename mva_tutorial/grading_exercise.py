@@ -147,7 +147,7 @@ class StudentFunction:
             answer = wire.read_frame(self._child.answers, self._deadline)
         except TimeoutError:
             raise ExerciseFailed("time limit exceeded") from None
-        except (BrokenPipeError, wire.WireError, OSError) as exc:
+        except (BrokenPipeError, wire.WireError, OSError):
             raise ExerciseFailed(f"the exercise's process ended before answering: "
                                  f"{_ended(self._child)}") from None
         if not isinstance(answer, dict):

@@ -225,3 +225,38 @@ def test_student_files_are_readable_by_the_group(tmp_path):
         os.umask(old)
     files = list(tmp_path.glob("*.ipynb"))
     assert files and all(p.stat().st_mode & 0o777 == 0o644 for p in files)
+
+
+def _solution_lines(source: str) -> list[str]:
+    """The lines of every solution region (markers excluded), stripped, long enough to be an
+    answer rather than a common fragment."""
+    out, inside = [], False
+    for line in source.splitlines():
+        s = line.strip()
+        if s == "### BEGIN SOLUTION":
+            inside = True
+        elif s == "### END SOLUTION":
+            inside = False
+        elif inside and len(s) >= 25 and not s.startswith("#"):
+            out.append(s)
+    return out
+
+
+def test_no_student_notebook_holds_a_line_of_any_masters_solution(tmp_path):
+    """Every built notebook against every master's solution lines, not only the markers."""
+    import nbformat
+
+    masters = MASTERS
+    answers = {}
+    for path in masters:
+        for cell in nbformat.read(path, as_version=4).cells:
+            for line in _solution_lines(cell.source):
+                answers.setdefault(line, path.name)
+    assert len(answers) > 50
+    assignments.build(tmp_path / "student")
+    leaks = []
+    for path in sorted((tmp_path / "student").glob("*.ipynb")):
+        text = "\n".join(c.source for c in nbformat.read(path, as_version=4).cells)
+        lines = {ln.strip() for ln in text.splitlines()}
+        leaks += [(path.name, answers[a], a) for a in answers if a in lines]
+    assert not leaks, leaks[:5]
