@@ -24,7 +24,7 @@ same markers and metadata (so instructors who use nbgrader can use it instead; s
 docs/course.md). Nothing here needs nbgrader.
 
 ``python -m mva_tutorial.assignments grade SUBMISSIONS_DIR --out grades.csv`` grades the
-students' notebooks without running them (:mod:`mva_tutorial.grading`).
+students' exercises, their code isolated from the grader (:mod:`mva_tutorial.grading`).
 """
 
 from __future__ import annotations

@@ -1,22 +1,27 @@
-"""Grade students' notebooks exercise by exercise, without running whole notebooks.
+"""Grade students' notebooks exercise by exercise: the student's code in an isolated child, the
+master's check in the grader.
 
 ``python -m mva_tutorial.assignments grade SUBMISSIONS_DIR --out grades.csv [--timeout 60]
-[--written scores.csv]``
+[--written scores.csv] [--secret FILE] [--jobs N] [--resume] [--isolation auto]``
 
 ``SUBMISSIONS_DIR`` holds one folder per student with that student's notebooks under their
 original file names. For every exercise of the master notebooks (a solution cell, ``grade_id``
-``<exercise>``, and its check cell ``check_<exercise>``), the student's cell of that
-``grade_id`` runs in a fresh Python subprocess with a time limit, followed by the **master's**
-check cell, hidden tests included (what a student edits in their own check cell does not
-count). The exercise scores its points when the check passes and 0 otherwise, with the
-checker's message. A cell identical to the handed-out stub scores 0 without running.
+``<exercise>``, and its check cell ``check_<exercise>``), the student's exercise cells of that
+notebook run in order in a child process (:mod:`.grading_sandbox`, :mod:`.grading_child`) and
+the **master's** check cell, hidden tests included, runs here, calling the student's functions
+through the child (:mod:`.grading_exercise`). The exercise scores its points when the check
+passes and 0 otherwise, with the checker's message. A cell identical to the handed-out stub
+scores 0 without running; a symbolic link, a notebook over :data:`MAX_NOTEBOOK_BYTES` or a
+file that is not a notebook scores 0 before any code runs.
 
 Written questions (markdown cells with nbgrader ``solution`` and ``grade``) are graded by hand
 with the rubrics of docs/course.md: an empty answer scores 0, any other gets no points until
 the instructor's scores are given with ``--written`` (a CSV ``student,grade_id,points``).
 
 ``grades.csv`` has the columns ``student,grade_id,points,max_points,message``, one row per
-student and graded cell; ``points`` is empty for a written answer still to grade.
+student and graded cell; ``points`` is empty for a written answer still to grade. It is
+checked before grading, rewritten after each student (``resume=True`` keeps the finished ones)
+and its cells are escaped against spreadsheet formulas (:func:`escape_cell`).
 """
 
 from __future__ import annotations

@@ -124,7 +124,11 @@ def main() -> int:
     torch.set_num_threads(1)
     stdin = os.fdopen(0, "rb", buffering=0)
     answers = os.fdopen(int(os.environ["MVA_ANSWER_FD"]), "wb", buffering=0)
-    job = wire.read_frame(stdin)
+    try:
+        job = wire.read_frame(stdin)
+    except wire.WireError as exc:
+        print(f"error: the grader's job is not a frame of plain data ({exc})", file=sys.stderr)
+        return 2
     _forbid_library(list(job.get("forbidden", ())))
     _limit(job)
     wire.write_frame(answers, {"started": True})
