@@ -143,17 +143,21 @@ class Child:
     warnings: list[str] = field(default_factory=list)
 
 
-def private_ancestors() -> list[tuple[str, str]]:
+def _prefixes() -> list[Path]:
+    return [Path(p).resolve() for p in dict.fromkeys([sys.base_prefix, sys.prefix])]
+
+
+def private_ancestors(hidden: list[str] = ()) -> list[tuple[str, str]]:
     """``(ancestor, needed)`` for each folder the interpreter needs (its prefixes) that sits
-    under a folder others cannot enter (``/root/.pyenv/...`` under ``/root``, mode 700): the
-    child, as ``nobody``, sees ``needed`` through a bind mount in an open ``ancestor``."""
+    under a folder others cannot enter (``/root/.pyenv/...`` under ``/root``, mode 700) or
+    under one of ``hidden`` (a virtual environment in ``/tmp``): the child, as ``nobody``,
+    sees ``needed`` through a bind mount in an open, otherwise empty ``ancestor``."""
     out = []
-    for needed in dict.fromkeys([sys.base_prefix, sys.prefix]):
-        path = Path(needed).resolve()
+    for path in _prefixes():
         for anc in reversed(path.parents):
             if anc == Path("/"):
                 continue
-            if not anc.stat().st_mode & 0o001:
+            if not anc.stat().st_mode & 0o001 or str(anc) in hidden:
                 out.append((str(anc), str(path)))
                 break
     return out
@@ -195,10 +199,14 @@ def start_child(package: Path, hide: list[Path], mode: str) -> Child:
     env = {k: v for k, v in os.environ.items() if not k.startswith("MVA_")}
     env.update(PYTHONDONTWRITEBYTECODE="1", OMP_NUM_THREADS="1", MVA_ANSWER_FD=str(write_end))
     if mode == "namespaces":
-        hidden = ["/tmp", "/var/tmp", str(PACKAGE_DIR)] + [str(p) for p in hide]
+        hidden = list(dict.fromkeys(["/tmp", "/var/tmp", str(PACKAGE_DIR)]
+                                    + [str(Path(p).resolve()) for p in hide]))
+        expose = private_ancestors(hidden)
+        covered = {a for a, _ in expose}  # emptied by the expose step already
         env.update(MVA_EX=str(folder), MVA_PKG=str(package), MVA_PYTHON=sys.executable,
-                   MVA_HIDE=" ".join(dict.fromkeys(hidden)), PYTHONPATH="/dev/shm/pkg",
-                   MVA_EXPOSE=" ".join(f"{a}:{n}" for a, n in private_ancestors()))
+                   MVA_HIDE=" ".join(h for h in hidden if h not in covered),
+                   PYTHONPATH="/dev/shm/pkg",
+                   MVA_EXPOSE=" ".join(f"{a}:{n}" for a, n in expose))
         cmd = ["unshare", "--mount", "--net", "--pid", "--fork", "--kill-child", "--mount-proc",
                "sh", "-c", _SETUP]
         cwd = "/"

@@ -7,6 +7,7 @@ working ``unshare`` (this machine and CI), the namespace path runs; the limits-o
 tested explicitly."""
 
 import os
+import sys
 import textwrap
 import time
 from pathlib import Path
@@ -244,13 +245,17 @@ def test_the_masters_and_other_submissions_are_not_there(tmp_path):
     subs.mkdir()
     (subs / "other_student.ipynb").write_text("{}")
     hidden = [str(MASTERS), str(subs), "/tmp"]
+    # /tmp holds only the way to the interpreter when its virtual environment lives there
+    tmp_keep = sorted({Path(p).resolve().relative_to("/tmp").parts[0]
+                       for p in (sys.prefix, sys.base_prefix)
+                       if Path(p).resolve().is_relative_to("/tmp")})
     cell = f"""
     import os
     def my_probe():
         return [sorted(os.listdir(p)) if os.path.isdir(p) else [] for p in {hidden!r}]
     """
-    res = _probe(cell, "got = my_probe()\nassert got == [[], [], []], got\n", tmp_path,
-                 hide=[MASTERS, subs])
+    res = _probe(cell, f"got = my_probe()\nassert got == [[], [], {tmp_keep!r}], got\n",
+                 tmp_path, hide=[MASTERS, subs])
     assert res.passed, res.message
 
 
