@@ -274,7 +274,7 @@ def composite_channel_softmax(f, s, d):
 def test_composite_mistakes():
     fails_with("composite", composite_unnormalised, "wrong weights", "unnormalised weights")
     fails_with("composite", composite_naive_softmax, "large scores", "exp overflows")
-    fails_with("composite", composite_channel_softmax, "over the channel axis (size 1)")
+    fails_with("composite", composite_channel_softmax, "the channel axis of scores")
     fails_with("composite", lambda f, s, d: (composite(f, s, d)[0], composite(f, s, d)[1],
                                              composite(f, s, d)[2][:, 0]), "keepdim=True")
 
@@ -393,3 +393,52 @@ def test_hidden_cases_differ_from_the_visible_ones(capsys):
     checks.check_closure(spy, hidden=True)
     assert len(seen) == 2 * visible
     assert any(not torch.equal(a, b) for a, b in zip(seen[:visible], seen[visible:]))
+
+
+# --- mistakes the checks once tolerated, and hints they lacked ------------------------------------
+
+def test_a_larger_division_floor_than_eps_fails_aggregate():
+    def floored(v_k, w_k):
+        w = w_k.sum(1)
+        return v_k.sum(1) / w.clamp_min(0.1), w
+
+    fails_with("aggregate", floored, "little weight", "a floor of 0.1")
+
+
+def test_the_last_maximum_on_a_tie_fails_threshold_iou():
+    def last_max(vp, vg, tp, tg, ts):
+        scores = [float(iou(vp >= t, vg).mean()) for t in ts]
+        best = ts[len(scores) - 1 - int(np.argmax(scores[::-1]))]
+        return best, float(iou(tp >= best, tg).mean())
+
+    fails_with("threshold_iou", last_max, "tie on validation", "take the first of them")
+
+
+def test_the_first_objects_intrinsics_for_every_object_fail_project_points():
+    def first_k(p, K, T):
+        return camera.project(p, K[:1, None].expand(K.shape[0], 1, 3, 3), T[:, None])
+
+    fails_with("project_points", first_k, "own intrinsics K[b]")
+
+
+def test_an_unnormalised_coord_loss_gets_its_hint():
+    def summed(c, p, t, m):
+        t_ = t.permute(0, 2, 3, 1)
+        d = torch.stack([min_closure_distance(c[:, i].permute(0, 2, 3, 1), t_, s)
+                         for i, s in enumerate(TYPES)], 1)
+        return ((p * d).sum(1) * m[:, 0]).sum()
+
+    fails_with("coord_loss", summed, "divide the masked sum by their number")
+
+
+def test_a_negated_cross_entropy_gets_the_sign_hint():
+    fails_with("occupancy_loss", lambda x, t: -occupancy_loss(x, t), "mind the sign")
+
+
+def test_a_softmax_over_the_wrong_axis_gets_only_the_axis_hint():
+    def over_h(features, scores, depths):
+        w = torch.softmax(scores[:, 0], dim=2)  # over H, not D
+        return (features * w[:, None]).sum(2), w, (w * depths[None, :, None, None]).sum(1, True)
+
+    msg = fails_with("composite", over_h, "axis of size 1", "the depth axis D")
+    assert "unnormalised" not in msg

@@ -15,10 +15,18 @@ from .guard import call
 
 
 def _cameras(g: torch.Generator, n: int, image_size: int, dtype=torch.float64):
-    """``K (n, 3, 3)`` for ``image_size`` pixels and ``cam2world (n, 4, 4)`` of random cameras."""
+    """``K (n, 3, 3)`` for ``image_size`` pixels and ``cam2world (n, 4, 4)`` of random cameras;
+    past the first, each camera's focal length and principal point differ (so a function that
+    uses the first object's K for every object fails)."""
     seed = int(torch.randint(0, 10_000, (1,), generator=g))
     c2w = torch.as_tensor(camera.sample_cameras(n, seed), dtype=dtype)
     K = torch.as_tensor(camera.intrinsics(image_size), dtype=dtype).expand(n, 3, 3).clone()
+    if n > 1:
+        scale = 0.8 + 0.45 * torch.rand(n, generator=g, dtype=dtype)
+        scale[0] = 1.0
+        K[:, 0, 0] *= scale
+        K[:, 1, 1] *= scale
+        K[1:, :2, 2] += 0.5
     return K, c2w
 
 
@@ -57,7 +65,10 @@ def check_project_points(fn: Callable, hidden: bool = False) -> None:
         compare(check, "uv", got[0], uv, case, inputs, [
             Mistake("row 0 is the top of the image: v = fy * (-y_cam) / depth + cy, so the "
                     "camera's +y goes up the image", wrong=flipped),
-            Mistake("uv is (u, v) = (column, row): u from x, v from y", wrong=uv.flip(-1))],
+            Mistake("uv is (u, v) = (column, row): u from x, v from y", wrong=uv.flip(-1)),
+            Mistake("use each object's own intrinsics K[b], not the first object's for all",
+                    wrong=camera.project(p.double(), K.double()[:1, None].expand_as(
+                        K.double()[:, None]), T.double()[:, None])[0])],
             atol=1e-4)
     passed(check, [c[0] for c in cases])
 

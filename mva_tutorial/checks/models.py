@@ -155,6 +155,8 @@ def check_occupancy_loss(fn: Callable, hidden: bool = False) -> None:
                                                                        -xd.abs()))).sum()),
             Mistake("binary cross-entropy has two terms: -(t log p + (1 - t) log(1 - p))",
                     wrong=-(td * torch.log(p.clamp_min(1e-300))).mean()),
+            Mistake("mind the sign: the cross-entropy is -(t log p + (1 - t) log(1 - p)), "
+                    "never negative", test=lambda v: v.dim() == 0 and bool(v < 0)),
             Mistake("one number (a 0-d tensor)", test=lambda v: v.dim() > 0)], atol=1e-6)
     x = cases[0][1].clone().requires_grad_(True)
     out = call(check, fn, (x, cases[0][2]), cases[0][0], names)

@@ -166,6 +166,8 @@ def _weighted(dist: torch.Tensor, probs: torch.Tensor, mask: torch.Tensor) -> li
                 wrong=fg(dist.sum(1))),
         Mistake("sum over the types g (weighted by P^g), don't average over them",
                 wrong=fg((probs * dist).mean(1))),
+        Mistake("the loss is a mean over the foreground pixels: divide the masked sum by their "
+                "number (at least 1)", wrong=(pp * m).sum()),
         Mistake("no foreground pixel: the loss must be 0, not NaN (0 / 0); divide by "
                 "max(number of foreground pixels, 1)", test=lambda x: bool(torch.isnan(x).any())),
         Mistake("return one number (a 0-d tensor), the mean over all foreground pixels",

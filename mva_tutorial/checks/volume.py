@@ -79,6 +79,13 @@ def _view_grids(g: torch.Generator, b: int, k: int, c: int, r: int, empty: float
     return w * f, w
 
 
+def _small_weights(g: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two views whose weights are tiny but not 0: only the EPS floor of eq. 5 is exact."""
+    v, w = _view_grids(g, 1, 2, 2, 3, 0.0)
+    scale = 10 ** (-4 + 2 * torch.rand(1, 2, 1, 3, 3, 3, generator=g, dtype=torch.float64))
+    return v / w.clamp_min(EPS) * scale, scale
+
+
 def check_aggregate(fn: Callable, hidden: bool = False) -> None:
     """Check ``fn(v_k (B, K, C, R, R, R), w_k (B, K, 1, R, R, R)) -> (V_bar (B, C, R, R, R),
     W_bar (B, 1, R, R, R))`` (eq. 5, empty cells exactly 0) against :func:`splat.aggregate`."""
@@ -90,6 +97,7 @@ def check_aggregate(fn: Callable, hidden: bool = False) -> None:
     cases = [("two views, some cells empty", v2, w2),
              ("random (2, 3, 2, 5, 5, 5), 30% empty", *_view_grids(g, 2, 3, 2, 5, 0.3)),
              ("one view", *_view_grids(g, 1, 1, 2, 3, 0.3)),
+             ("cells with little weight (W_bar from 1e-4 to 1e-2)", *_small_weights(g)),
              ("every cell empty", torch.zeros(1, 2, 2, 3, 3, 3, dtype=torch.float64),
               torch.zeros(1, 2, 1, 3, 3, 3, dtype=torch.float64)),
              ("float32", *(x.float() for x in _view_grids(g, 1, 3, 2, 4, 0.3)))]
@@ -116,7 +124,9 @@ def check_aggregate(fn: Callable, hidden: bool = False) -> None:
                     test=lambda x: x.dim() != 5),
             Mistake("the views are axis 1 (K) of v_k (B, K, C, R, R, R); axis 0 is the object",
                     wrong=vd.sum(0) / wd.sum(0).clamp_min(EPS)),
-        ]
+        ] + [Mistake(f"divide by max(W_bar, EPS) with EPS = {EPS:g} (mva_tutorial.splat.EPS): "
+                     f"a floor of {floor:g} changes every cell with less weight than that",
+                     wrong=vd.sum(1) / wd.sum(1).clamp_min(floor)) for floor in (0.1, 1e-3)]
         compare(check, "V_bar", v_bar, exp_v, case, describe((v, w), names), v_mistakes)
         w_mistakes = [
             Mistake("W_bar is the sum of the views' weights, not their mean", wrong=wd.mean(1)),
@@ -160,10 +170,12 @@ def check_composite(fn: Callable, hidden: bool = False) -> None:
             Mistake("unnormalised weights: the weights of a ray must sum to 1 over its D samples "
                     "(a softmax over depth, not exp or sigmoid alone)", wrong=sd.exp()),
             Mistake("unnormalised weights: the weights of a ray must sum to 1 over its D samples",
-                    test=lambda x: x.dim() == 4 and not torch.isnan(x).any() and not torch.allclose(
-                        x.sum(1), torch.ones_like(x.sum(1)), atol=1e-4)),
-            Mistake("a softmax over the channel axis (size 1) gives 1 everywhere: take it over "
-                    "the depth axis D (dim 2 of scores)",
+                    test=lambda x: x.dim() == 4 and not torch.isnan(x).any() and not any(
+                        torch.allclose(x.sum(a), torch.ones_like(x.sum(a)), atol=1e-4)
+                        for a in (1, 2, 3))),
+            Mistake("a softmax over an axis of size 1 (the channel axis of scores, or H or W "
+                    "of a one-pixel image) gives 1 everywhere: take it over the depth axis D "
+                    "(dim 2 of scores)",
                     test=lambda x: bool((x == 1).all())),
             Mistake("the weights are (B, D, H, W): drop the channel axis of size 1 of scores",
                     test=lambda x: x.dim() == 5),
@@ -225,7 +237,9 @@ def _threshold_cases(g: torch.Generator):
 
     vp, vg = random(6, 6)
     tp, tg = random(5, 6)
+    tie = (fill(half, 0.3, 0.1), half, fill(half, 0.3, 0.2), half, (0.15, 0.2, 0.25, 0.5))
     return [("validation and test prefer different thresholds", disagree),
+            ("thresholds that tie on validation", tie),
             ("with an object whose grids are both empty", with_empty),
             ("probabilities equal to a threshold", on_threshold),
             ("random objects, the package's THRESHOLDS", (vp, vg, tp, tg, THRESHOLDS))]
@@ -257,8 +271,11 @@ def check_threshold_iou(fn: Callable, hidden: bool = False) -> None:
         scores, best = _choose(vp, vg, ts)
         inputs = describe(args, names)
         ok = [float(t) for t, s in zip(ts, scores) if s >= max(scores) - 1e-9]
-        if not any(abs(t_got - t) < 1e-6 for t in ok):
+        if abs(t_got - best) >= 1e-6:
             hints = []
+            if any(abs(t_got - t) < 1e-6 for t in ok):
+                hints.append(f"thresholds {', '.join(f'{t:g}' for t in ok)} tie on validation: "
+                             "take the first of them (np.argmax returns the first maximum)")
             if abs(t_got - _choose(tp, tg, ts)[1]) < 1e-6 and abs(best - _choose(tp, tg, ts)[1]) \
                     > 1e-6:
                 hints.append("you chose the threshold on the test split; choose it on the "
