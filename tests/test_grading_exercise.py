@@ -183,6 +183,22 @@ def test_the_packages_answer_cannot_be_borrowed(name):
     assert not res.passed, res.message
 
 
+def test_a_saved_method_of_the_reference_head_is_refused():
+    cell = """
+    import torch
+    from mva_tutorial.models.heads import OccupancyHead
+    FORWARD = OccupancyHead.forward
+    def my_occupancy_head(volume, w1, b1, w2, b2):
+        head = OccupancyHead(w1.shape[1], w1.shape[0]).to(volume.dtype)
+        with torch.no_grad():
+            head.net[0].weight.copy_(w1), head.net[0].bias.copy_(b1)
+            head.net[2].weight.copy_(w2), head.net[2].bias.copy_(b2)
+        return FORWARD(head, volume)
+    """
+    res = run(cell, "occupancy_head", "my_occupancy_head")
+    assert not res.passed and "use your own implementation" in res.message, res.message
+
+
 def test_a_verbatim_copy_of_the_reference_scores_0():
     import inspect
 
