@@ -198,3 +198,99 @@ def test_python_dash_m_runs_the_command_line():
     r = subprocess.run([sys.executable, "-m", "mva_tutorial.data", "build", "--help"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "reduced" in r.stdout and "--splits" in r.stdout
+
+
+# --- concurrent and killed builds (issue: jobs that lose nothing under faults) ---------------
+
+_BUILD = ("import sys\nfrom mva_tutorial import data\n"
+          "cfg = data.DatasetConfig('unit', objects_per_category={n}, image_size=32, grid=16, "
+          "categories=('table', 'chair', 'lamp'))\n"
+          "data.build(cfg, sys.argv[1], workers={workers}, splits=tuple(sys.argv[2].split(',')))\n")
+
+
+def _start_build(root, splits, n=3, workers=1):
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-c", _BUILD.format(n=n, workers=workers),
+                             str(root), splits], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _end(proc):
+    import os
+    import signal
+
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+
+
+def test_concurrent_builds_of_different_splits_keep_both(tmp_path):
+    root = tmp_path / "shared"
+    root.mkdir()
+    a, b = _start_build(root, "train"), _start_build(root, "val,test")
+    try:
+        assert a.wait(timeout=600) == 0 and b.wait(timeout=600) == 0
+    finally:
+        _end(a), _end(b)
+    assert data.built_splits(root) == {"train", "val", "test"}
+    waited = a.stderr.read() + b.stderr.read()
+    assert "another build of" in waited and "waiting for it" in waited
+
+
+def _children(pid):
+    from pathlib import Path
+
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def test_a_killed_build_resumes_with_only_the_unfinished_objects(tmp_path):
+    import os
+    import signal
+    import time
+
+    root = tmp_path / "killed"
+    root.mkdir()
+    proc = _start_build(root, "train,val,test", n=10, workers=2)
+    workers = []
+    try:
+        journal = root / ".journal.jsonl"
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline:
+            workers = _children(proc.pid) or workers
+            if journal.exists() and len(journal.read_text().splitlines()) >= 6:
+                break
+            assert proc.poll() is None, proc.stderr.read()
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)  # the parent alone: its workers must follow it
+        proc.wait(timeout=30)
+        for _ in range(50):
+            if not any(Path(f"/proc/{w}").exists() for w in workers):
+                break
+            time.sleep(0.1)
+        assert workers and not any(Path(f"/proc/{w}").exists() for w in workers)
+    finally:
+        _end(proc)
+        for w in workers:
+            try:
+                os.kill(w, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    done = len({ln for ln in journal.read_text().splitlines() if ln.endswith("}")})
+    cfg = data.DatasetConfig("unit", objects_per_category=10, image_size=32, grid=16,
+                             categories=("table", "chair", "lamp"))
+    (root / "train").mkdir(exist_ok=True)
+    (root / "train" / ".table_009.npz.x1y2.tmp.npz").write_bytes(b"half written")
+    report = data.build(cfg, root, workers=1)
+    assert len(report.built) == 30 - done and report.verified == done and not report.repaired
+    assert not journal.exists() and not list(root.glob("*/.*.tmp*"))
+    assert len(data.load_manifest(root)["objects"]) == 30

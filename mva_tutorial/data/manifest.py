@@ -6,13 +6,24 @@ relative to the dataset folder, never outside it), ``size`` (bytes) and ``sha256
 written last by every build (atomically), so it only ever lists complete files. These are the
 functions that read, check and write it and load an object's file against its entry;
 :mod:`mva_tutorial.data.procedural` builds and repairs datasets with them.
+
+Builds on one folder take turns (:func:`build_lock`, a lock on ``.build.lock``), so each reads
+the manifest the previous one wrote and keeps its entries. While a build runs, each finished
+object is appended to ``.journal.jsonl`` (:func:`append_journal`); a build killed partway
+leaves it, and the next build takes the objects it lists (checked like any entry) instead of
+redoing them, removes the killed build's temporary files (:func:`remove_stale_temps`) and
+deletes the journal once the manifest holds everything.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -154,3 +165,72 @@ def load_object(root: str | os.PathLike, entry: dict, verify: bool = True) -> di
         raise ValueError(f"dataset file {path} is corrupt (checksum mismatch); {repair}")
     with np.load(path) as z:
         return {k: z[k] for k in z.files}
+
+
+JOURNAL = ".journal.jsonl"
+LOCK = ".build.lock"
+
+
+@contextlib.contextmanager
+def build_lock(root: str | os.PathLike) -> Iterator[None]:
+    """Hold the build lock of the dataset folder ``root`` (created if needed); a build that
+    finds another one running on it says so on stderr and waits for it."""
+    root = Path(root)
+    with open(root / LOCK, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            other = f.read().strip() or "?"
+            print(f"another build of {root} is running (pid {other}); waiting for it to finish",
+                  file=sys.stderr, flush=True)
+            fcntl.flock(f, fcntl.LOCK_EX)
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def append_journal(root: str | os.PathLike, digest: str, entry: dict) -> None:
+    """Record one finished object of a running build (one JSON line, flushed to disk)."""
+    with open(Path(root) / JOURNAL, "a") as f:
+        f.write(json.dumps({"digest": digest, **entry}) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def read_journal(root: str | os.PathLike, digest: str) -> list[dict]:
+    """The objects a killed build of config ``digest`` finished (a cut last line skipped)."""
+    path = Path(root) / JOURNAL
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # the line being written when the build was killed
+        if isinstance(entry, dict) and entry.pop("digest", None) == digest and all(
+                k in entry for k in ENTRY_KEYS) and entry.get("split") in SPLITS:
+            out.append(entry)
+    return out
+
+
+def clear_journal(root: str | os.PathLike) -> None:
+    """Delete the journal (the manifest now lists every object it held)."""
+    (Path(root) / JOURNAL).unlink(missing_ok=True)
+
+
+def remove_stale_temps(root: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files a killed build left in the split folders; returns them.
+    Call it only under :func:`build_lock` (no other build is writing)."""
+    gone = []
+    for split in SPLITS:
+        for tmp in (Path(root) / split).glob(".*.tmp*"):
+            tmp.unlink(missing_ok=True)
+            gone.append(tmp)
+    return gone

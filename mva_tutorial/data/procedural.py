@@ -34,10 +34,15 @@ from . import config as data_config
 from .config import DatasetConfig, dataset_root, get_config, object_seed, split_counts
 from .manifest import (
     SPLITS,
+    append_journal,
+    build_lock,
     check_manifest_config,
+    clear_journal,
     file_entry,
     file_problem,
     object_path,
+    read_journal,
+    remove_stale_temps,
     write_manifest,
 )
 
@@ -87,16 +92,40 @@ def _build_procedural(job) -> dict:
             "seed": seed, **file_entry(out, path)}
 
 
-def run_jobs(fn, jobs, workers: int, desc: str) -> list[dict]:
-    """``[fn(j) for j in jobs]`` on ``workers`` spawned processes, with a progress bar."""
+def _die_with_parent(parent: int) -> None:
+    """A pool worker's initializer: end when the building process ends (Linux), even killed."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # DEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before the line above
+        os._exit(1)
+
+
+def run_jobs(fn, jobs, workers: int, desc: str, on_result=None) -> list[dict]:
+    """``[fn(j) for j in jobs]`` on ``workers`` spawned processes (which end with this one),
+    with a progress bar; ``on_result(r)`` is called for each result as it arrives."""
     from tqdm.auto import tqdm
 
+    def done(results):
+        out = []
+        for r in results:
+            if on_result is not None:
+                on_result(r)
+            out.append(r)
+        return out
+
     if workers <= 1:
-        return [fn(j) for j in tqdm(jobs, desc=desc)]
+        return done(fn(j) for j in tqdm(jobs, desc=desc))
     import multiprocessing as mp
 
-    with mp.get_context("spawn").Pool(workers) as pool:
-        return list(tqdm(pool.imap(fn, jobs, chunksize=2), total=len(jobs), desc=desc))
+    with mp.get_context("spawn").Pool(workers, initializer=_die_with_parent,
+                                      initargs=(os.getpid(),)) as pool:
+        return done(tqdm(pool.imap(fn, jobs, chunksize=2), total=len(jobs), desc=desc))
 
 
 @dataclasses.dataclass
@@ -141,9 +170,21 @@ def build(config: str | DatasetConfig = "small", out: str | os.PathLike | None =
         raise ValueError(f"dataset root {out} is a file, not a folder; pass a folder (or move "
                          "the file away)")
     out.mkdir(parents=True, exist_ok=True)
+    with build_lock(out):
+        return _build_locked(cfg, out, splits, workers, t0)
+
+
+def _build_locked(cfg: DatasetConfig, out: Path, splits, workers: int, t0: float) -> BuildReport:
+    remove_stale_temps(out)
     have = ({o["object_id"]: o for o in check_manifest_config(out, cfg)["objects"]}
             if (out / "manifest.json").exists() else {})
     have_splits = {o["split"] for o in have.values()}
+    journal = {o["object_id"]: o for o in read_journal(out, cfg.digest())
+               if o["object_id"] not in have}
+    if journal:
+        print(f"dataset {out}: resuming an interrupted build ({len(journal)} objects already "
+              "finished are checked and kept)", file=sys.stderr, flush=True)
+        have.update(journal)
     counts = split_counts(cfg.objects_per_category)
     keep, jobs, repaired = [], [], {}
     for category in cfg.categories:
@@ -170,7 +211,8 @@ def build(config: str | DatasetConfig = "small", out: str | os.PathLike | None =
         print(f"dataset {out}: rebuilding {len(repaired)} missing or damaged objects: "
               + ", ".join(f"{k} ({v})" for k, v in list(repaired.items())[:10])
               + (" ..." if len(repaired) > 10 else ""), file=sys.stderr, flush=True)
-    built = run_jobs(_build_procedural, jobs, workers, f"building {cfg.name} dataset")
+    built = run_jobs(_build_procedural, jobs, workers, f"building {cfg.name} dataset",
+                     on_result=lambda r: append_journal(out, cfg.digest(), r))
     objects = keep + built
     order = {c: i for i, c in enumerate(cfg.categories)}  # the paper's category order
     objects.sort(key=lambda o: (SPLITS.index(o["split"]), order[o["category"]], o["object_id"]))
@@ -178,6 +220,7 @@ def build(config: str | DatasetConfig = "small", out: str | os.PathLike | None =
                 "digest": cfg.digest(), "split_counts": counts, "objects": objects,
                 "input_views": data_config.INPUT_VIEWS, "novel_views": data_config.NOVEL_VIEWS}
     write_manifest(out, manifest)
+    clear_journal(out)
     return BuildReport(out, verified, [o["object_id"] for o in built], repaired,
                        time.time() - t0)
 
