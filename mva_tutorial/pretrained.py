@@ -268,12 +268,22 @@ def train_command(method: str, out: str = "data_small/checkpoints") -> str:
 
 
 def save_resume(path: str | os.PathLike, model: nn.Module, states: dict, step: int,
-                seconds: float = 0.0) -> Path:
-    """Write ``model``, ``states`` (name -> optimiser or scheduler), ``step`` and ``seconds``
-    (the run's wall time so far, over all its pieces) to ``path``."""
+                seconds: float = 0.0, extra: dict | None = None) -> Path:
+    """Write ``model``, ``states`` (name -> optimiser or scheduler), ``step``, ``seconds``
+    (the run's wall time so far, over all its pieces) and ``extra`` (plain data: the random
+    states and the config, :mod:`mva_tutorial.resume_state`) to ``path``."""
     return atomic_torch_save({"model": model.state_dict(), "step": int(step),
                               "seconds": float(seconds), "model_config": model.config.to_dict(),
+                              **(extra or {}),
                               **{k: v.state_dict() for k, v in states.items()}}, path)
+
+
+def resume_extra(path: str | os.PathLike) -> dict:
+    """The entries of a resume file beyond the weights and the optimisers (the random states
+    ``rng``, the batch streams ``batches``, the run's ``train_config``; empty for an older
+    file)."""
+    state = torch.load(Path(path), map_location="cpu", weights_only=True)
+    return {k: state[k] for k in ("rng", "batches", "shuffle", "train_config") if k in state}
 
 
 def resume_seconds(path: str | os.PathLike) -> float:
@@ -324,6 +334,17 @@ def run_files(out: str | os.PathLike, method: str) -> dict[str, Path]:
     return {"checkpoint": out / f"{method}.pt", "log": out / f"{method}_log.jsonl",
             "running_log": out / f"{method}_log.running.jsonl",
             "last": out / f"{method}_last.pt", "best": out / f"{method}_best.pt"}
+
+
+def overwrite_files(out: str | os.PathLike, method: str) -> dict[str, Path]:
+    """The files of an ``--overwrite`` run in progress: its resume, best-state and running-log
+    files under their own names (``<method>.overwrite_last.pt``, ...), so that the run it
+    replaces keeps its own until the new checkpoint is written (then they take their place)."""
+    files = run_files(out, method)
+    for key in ("last", "best", "running_log"):
+        p = files[key]
+        files[key] = p.with_name(p.name.replace(method, f"{method}.overwrite", 1))
+    return files
 
 
 def check_out_folder(out: str | os.PathLike, method: str, resume: bool = False,

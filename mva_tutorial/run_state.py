@@ -17,7 +17,6 @@ import os
 import shutil
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -35,7 +34,16 @@ from .methods import (
     warmup_loss,
 )
 from .paths import source_commit
-from .pretrained import check_out_folder, load_resume, resume_seconds, run_files, save_resume
+from .pretrained import (
+    check_out_folder,
+    load_resume,
+    overwrite_files,
+    resume_extra,
+    resume_seconds,
+    run_files,
+    save_resume,
+)
+from .resume_state import BatchStream, config_difference, rng_state, set_rng_state
 from .run_config import (
     TrainConfig,
     check_fraction,
@@ -71,19 +79,11 @@ def first_views(batch: dict, k: int) -> dict:
 
 
 def endless_batches(dataset, cfg: TrainConfig, world: int, rank: int,
-                    gen: torch.Generator) -> Iterator[dict]:
-    """Endless shuffled batches of ``dataset``, epoch after epoch (a DistributedSampler's
-    epoch is set, so every rank draws a different shard each epoch)."""
-    sampler = (torch.utils.data.DistributedSampler(dataset, world, rank, seed=cfg.seed)
-               if world > 1 else None)
-    loader = torch.utils.data.DataLoader(dataset, cfg.batch_size, shuffle=sampler is None,
-                                         sampler=sampler, drop_last=True, generator=gen)
-    epoch = 0
-    while True:
-        if sampler is not None:
-            sampler.set_epoch(epoch)
-        epoch += 1
-        yield from loader
+                    gen: torch.Generator) -> BatchStream:
+    """Endless shuffled batches of ``dataset``, epoch after epoch, that a resume file can save
+    and restore mid-epoch (:class:`~mva_tutorial.resume_state.BatchStream`; under torchrun a
+    DistributedSampler's epoch is set, so every rank draws a different shard each epoch)."""
+    return BatchStream(dataset, cfg.batch_size, gen, world, rank, cfg.seed)
 
 
 class Stages(torch.nn.Module):
@@ -128,8 +128,8 @@ class RunState:
     total: int
     step: int
     views: tuple[int, int]  # (lo, hi) input views per joint step
-    warm_batches: Iterator[dict]
-    joint_batches: Iterator[dict]
+    warm_batches: BatchStream
+    joint_batches: BatchStream
     view_rng: torch.Generator
     tuners: dict  # warm-up stage (True) / joint stage (False) -> ThreadTuner or None
     best: BestState  # the best validated state of the stage in progress (cfg.select)
@@ -138,6 +138,8 @@ class RunState:
     stage_t0: float
     stage_step0: int
     selected_step: int | None = None  # the step of the last state the selection restored
+    shuffle_gen: torch.Generator | None = None  # the batch order of both stages
+    replaces: dict | None = None  # an --overwrite run: the files it takes the place of
 
     def seconds(self) -> float:
         """The run's wall time so far, over all its pieces (a resumed run counts the earlier
@@ -156,8 +158,15 @@ class RunState:
                 f.write(json.dumps(record) + "\n")
 
     def save_last(self) -> None:
-        """Write the resume file ``<method>_last.pt`` at the current step."""
-        save_resume(self.files["last"], self.model, self.states, self.step, self.seconds())
+        """Write the resume file ``<method>_last.pt`` at the current step, with everything a
+        resume needs to continue exactly (:mod:`mva_tutorial.resume_state`)."""
+        extra = {"rng": rng_state({"views": self.view_rng}),
+                 "shuffle": self.shuffle_gen.get_state(),
+                 "batches": {"warm": self.warm_batches.state_dict(),
+                             "joint": self.joint_batches.state_dict()},
+                 "train_config": dataclasses.asdict(self.cfg)}
+        save_resume(self.files["last"], self.model, self.states, self.step, self.seconds(),
+                    extra)
 
 
 def _model_options(cfg: TrainConfig, spec) -> dict:
@@ -241,26 +250,30 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         warm_opt = torch.optim.Adam(warm.parameters(), lr=cfg.lr)
         warm_sched = torch.optim.lr_scheduler.LambdaLR(warm_opt, cosine_schedule(n_warm))
     step = 0
-    files = run_files(out, cfg.method)
+    files = overwrite_files(out, cfg.method) if overwrite else run_files(out, cfg.method)
     last, log_path = files["last"], files["running_log"]
     if resume and not last.exists() and rank == 0:
         print(f"--resume: no {last} yet, starting from step 0", file=sys.stderr)
     states = {"optimizer": opt, "scheduler": sched}
     if warm is not None:
         states.update(warm_optimizer=warm_opt, warm_scheduler=warm_sched)
-    seconds_before = 0.0
+    seconds_before, extra = 0.0, {}
     if resume and last.exists():
+        extra = resume_extra(last)
+        changed = config_difference(extra.get("train_config"), dataclasses.asdict(cfg))
+        if changed:
+            raise ValueError(f"--resume: {last} was written by a run with another config "
+                             f"({'; '.join(changed)}); resume with the same options, or start "
+                             "again with --overwrite")
         step = load_resume(last, model, states, dev, f"{cfg.method} run of --config {cfg.config}")
         seconds_before = resume_seconds(last)
-        # fresh draws after a resume: the batch order, the random views of the dataset (the
-        # global generator) and the number of views per step would otherwise repeat the
-        # first steps' draws
-        gen.manual_seed(cfg.seed + step)
-        torch.manual_seed(cfg.seed + step)
+        if "rng" not in extra:  # an older resume file: fresh draws, not the first steps' again
+            gen.manual_seed(cfg.seed + step)
+            torch.manual_seed(cfg.seed + step)
         if rank == 0 and not log_path.exists() and files["log"].exists():
             shutil.copyfile(files["log"], log_path)  # continue the finished run's log
     elif rank == 0 and log_path.exists():
-        log_path.unlink()  # --overwrite: the unfinished log of the run it replaces
+        log_path.unlink()  # an unfinished log of an earlier --overwrite run
     best = BestState(files["best"])
     if rank == 0 and (step == 0 or (best.latest_step() or 0) > step):
         # a run from step 0 selects among its own states only, and a resumed one never among
@@ -287,7 +300,14 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         view_rng=torch.Generator().manual_seed(cfg.seed + 1 + step),  # the same on every rank
         # the fast path's thread count that measures fastest, one tuner per stage on the CPU
         tuners={w: ThreadTuner() if dev.type == "cpu" else None for w in (True, False)},
-        best=best, seconds_before=seconds_before, t0=t0, stage_t0=t0, stage_step0=step)
+        best=best, seconds_before=seconds_before, t0=t0, stage_t0=t0, stage_step0=step,
+        shuffle_gen=gen, replaces=run_files(out, cfg.method) if overwrite else None)
+    if "rng" in extra:  # exactly where the killed run stopped
+        set_rng_state(extra["rng"], {"views": state.view_rng})
+        gen.set_state(extra["shuffle"])
+        warm_next = step < n_warm  # the stream that runs next restores the shuffling
+        state.warm_batches.load_state_dict(extra["batches"]["warm"], warm_next)
+        state.joint_batches.load_state_dict(extra["batches"]["joint"], not warm_next)
     # a resumed run says so: its log may repeat the steps after the checkpoint
     state.log({"event": "start" if step == 0 else "resume", "step": step,
                "config": dataclasses.asdict(cfg), "version": __version__,

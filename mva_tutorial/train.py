@@ -235,6 +235,13 @@ def finish_run(state: RunState, dump_params: bool = False) -> Path:
                         manifest_hash=data.manifest_hash(state.train_set.root, "train"))
         state.log({"event": "done", "seconds": state.seconds(), "checkpoint": ckpt.name})
         os.replace(state.log_path, state.files["log"])  # complete: its log replaces the old one
+        if state.replaces is not None:  # --overwrite: its resume files take the old ones' place
+            for key in ("last", "best"):
+                if state.files[key].exists():
+                    os.replace(state.files[key], state.replaces[key])
+                else:
+                    state.replaces[key].unlink(missing_ok=True)
+            state.replaces["running_log"].unlink(missing_ok=True)
     if state.world > 1:
         dist.barrier()
         dist.destroy_process_group()
