@@ -282,7 +282,10 @@ def resume_extra(path: str | os.PathLike) -> dict:
     """The entries of a resume file beyond the weights and the optimisers (the random states
     ``rng``, the batch streams ``batches``, the run's ``train_config``; empty for an older
     file)."""
-    state = torch.load(Path(path), map_location="cpu", weights_only=True)
+    try:
+        state = torch.load(Path(path), map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001  (load_resume names a file that does not load)
+        return {}
     return {k: state[k] for k in ("rng", "batches", "shuffle", "train_config") if k in state}
 
 

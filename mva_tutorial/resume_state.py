@@ -10,7 +10,8 @@ machine and thread count) when everything random continues where it stopped:
 - :func:`rng_state` / :func:`set_rng_state` keep torch's global generator (the dataset's random
   views), the run's own generators, numpy's and Python's, and CUDA's where it is used;
 - :func:`config_difference` names what a resume would change (another ``--seed``, another
-  preset, other steps ...), which :func:`mva_tutorial.run_state.setup_run` refuses.
+  preset, another learning rate ...), which :func:`mva_tutorial.run_state.setup_run` refuses;
+  only the number of joint steps may change (a run continued for longer).
 
 Everything is stored as tensors and plain numbers, so resume files stay ``weights_only``.
 """
@@ -148,16 +149,22 @@ def set_rng_state(state: dict, generators: dict[str, torch.Generator]) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def config_difference(saved: dict | None, now: dict) -> list[str]:
-    """``"seed 0 -> 1"`` for every field of the run's config that differs from the one the
-    resume file was written with (empty when none, or when the file records none).
+RESUMABLE_CHANGES = ("steps",)
+"""The config fields a resume may change: more (or fewer) joint steps continue the run."""
 
-    >>> config_difference({"seed": 0, "lr": 1e-3}, {"seed": 1, "lr": 1e-3})
+
+def config_difference(saved: dict | None, now: dict,
+                      allowed: tuple[str, ...] = RESUMABLE_CHANGES) -> list[str]:
+    """``"seed 0 -> 1"`` for every field of the run's config, ``allowed`` aside, that differs
+    from the one the resume file was written with (empty when none, or when the file records
+    none).
+
+    >>> config_difference({"seed": 0, "steps": 3}, {"seed": 1, "steps": 5})
     ['seed 0 -> 1']
     """
     if not saved:
         return []
-    keys = sorted(set(saved) | set(now))
+    keys = sorted((set(saved) | set(now)) - set(allowed))
     return [f"{k} {saved.get(k)!r} -> {now.get(k)!r}" for k in keys
             if _plain(saved.get(k)) != _plain(now.get(k))]
 

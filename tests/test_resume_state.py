@@ -71,6 +71,8 @@ def test_the_random_states_round_trip():
 def test_config_difference_names_each_change():
     assert config_difference({"seed": 0, "steps": 20}, {"seed": 1, "steps": 20}) == \
         ["seed 0 -> 1"]
+    assert config_difference({"lr": 1e-3, "steps": 20}, {"lr": 1e-4, "steps": 40}) == \
+        ["lr 0.001 -> 0.0001"]  # more steps continue the run
     assert config_difference(None, {"seed": 1}) == []
     assert config_difference({"train_views": [4, 4]}, {"train_views": (4, 4)}) == []
 

@@ -210,25 +210,15 @@ def test_r2n2_has_no_warmup(tmp_path):
     assert log[0]["warmup_steps"] == 0 and not any("val_coord" in r for r in log)
 
 
-def test_resume_draws_fresh_batches(tiny_run, tmp_path, monkeypatch):
-    """A resumed run must not replay the first steps' batch order: the shuffling generator is
-    reseeded with the step it resumes at (a fresh run keeps ``seed``)."""
-    import mva_tutorial.run_state as run_state
-
-    seeds = []
-    original = run_state.endless_batches
-
-    def recording(dataset, cfg, world, rank, gen):
-        seeds.append(gen.initial_seed())
-        return original(dataset, cfg, world, rank, gen)
-
-    monkeypatch.setattr(run_state, "endless_batches", recording)
+def test_a_resume_file_holds_where_the_batches_and_the_random_draws_stopped(tiny_run):
+    """A resumed run continues the batch order and the random draws where the run stopped
+    (not the first steps' again, not reseeded): tests/test_resume_state.py shows it ends
+    bit-identical to a run never stopped."""
     out, _ = tiny_run
-    for name in ("ours_last.pt", "ours_log.jsonl"):
-        (tmp_path / name).write_bytes((out / name).read_bytes())
-    train(_cfg(steps=4), tmp_path, resume=True)
-    train(_cfg(steps=1, val_every=1), tmp_path / "fresh")
-    assert seeds == [3, 3, 0, 0]  # (warm-up, joint) of the resumed run, then of a fresh one
+    state = torch.load(out / "ours_last.pt", weights_only=True)
+    assert set(state["batches"]) == {"warm", "joint"}
+    assert {"torch", "numpy", "python", "generators"} <= set(state["rng"])
+    assert state["train_config"]["seed"] == 0 and state["step"] == 3
 
 
 def test_a_damaged_resume_file_is_named(tiny_run, tmp_path):
@@ -238,7 +228,7 @@ def test_a_damaged_resume_file_is_named(tiny_run, tmp_path):
         train(_cfg(steps=4), tmp_path, resume=True)
     # ours' resume file where ours_nosym's should be
     (tmp_path / "ours_nosym_last.pt").write_bytes((out / "ours_last.pt").read_bytes())
-    with pytest.raises(ValueError, match=r"another model config \(differs in \['types'\]"):
+    with pytest.raises(ValueError, match=r"another config \(method 'ours' -> 'ours_nosym'\)"):
         train(_cfg(method="ours_nosym", steps=4), tmp_path, resume=True)
 
 
@@ -319,13 +309,14 @@ def test_a_new_run_never_replaces_a_finished_one(tiny_run, tmp_path, capsys):
 
 def test_overwrite_keeps_the_old_run_until_the_new_checkpoint(tiny_run, tmp_path, monkeypatch):
     """--overwrite logs beside the old log; a run that fails before its checkpoint leaves the
-    old checkpoint and log whole; a run that finishes replaces both."""
+    old checkpoint, log and resume file whole; a run that finishes replaces them."""
     import mva_tutorial.train as train_module
 
     out, _ = tiny_run
     for name in _RUN:
         (tmp_path / name).write_bytes((out / name).read_bytes())
-    before = {name: (tmp_path / name).read_bytes() for name in ("ours.pt", "ours_log.jsonl")}
+    before = {name: (tmp_path / name).read_bytes() for name in ("ours.pt", "ours_log.jsonl",
+                                                                "ours_last.pt")}
 
     def failing_save(*args, **kwargs):
         raise OSError("disk full")
@@ -334,7 +325,7 @@ def test_overwrite_keeps_the_old_run_until_the_new_checkpoint(tiny_run, tmp_path
     with pytest.raises(OSError, match="disk full"):
         train(_cfg(steps=1, val_every=1), tmp_path, overwrite=True)
     assert {n: (tmp_path / n).read_bytes() for n in before} == before
-    assert (tmp_path / "ours_log.running.jsonl").exists()  # the failed run's own log
+    assert (tmp_path / "ours.overwrite_log.running.jsonl").exists()  # the failed run's own
     monkeypatch.undo()
     ckpt = train(_cfg(steps=1, val_every=1), tmp_path, overwrite=True)
     _, meta = load_checkpoint(ckpt)
@@ -343,6 +334,8 @@ def test_overwrite_keeps_the_old_run_until_the_new_checkpoint(tiny_run, tmp_path
     assert log[0]["event"] == "start" and log[0]["config"]["steps"] == 1
     assert [r["event"] for r in log if "event" in r].count("start") == 1
     assert not (tmp_path / "ours_log.running.jsonl").exists()
+    assert not list(tmp_path.glob("ours.overwrite*"))  # its files took the old ones' place
+    assert torch.load(tmp_path / "ours_last.pt", weights_only=True)["step"] == 1
 
 
 def test_train_views_accepts_the_papers_four_and_a_range(tmp_path, capsys):
