@@ -166,6 +166,8 @@ def private_ancestors(hidden: list[str] = ()) -> list[tuple[str, str]]:
 _SETUP = """set -e
 mount --make-rprivate /
 mount --bind "$MVA_EX" /dev/shm
+mount --bind "$MVA_PKG" /dev/shm/pkg
+mount -o remount,bind,ro /dev/shm/pkg
 i=0
 for pair in $MVA_EXPOSE; do
   anc=${pair%%:*}; need=${pair#*:}
@@ -173,8 +175,6 @@ for pair in $MVA_EXPOSE; do
   mount -t tmpfs -o size=1m,mode=755 tmpfs "$anc"; mkdir -p "$need"
   mount --bind /dev/shm/.expose$i "$need"; i=$((i+1))
 done
-mount --bind "$MVA_PKG" /dev/shm/pkg
-mount -o remount,bind,ro /dev/shm/pkg
 for d in $MVA_HIDE; do
   if [ -d "$d" ]; then mount -t tmpfs -o size=1m,mode=755 tmpfs "$d"
   elif [ -e "$d" ]; then mount --bind /dev/null "$d"; fi
