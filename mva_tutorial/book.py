@@ -299,7 +299,11 @@ def main(out: str, notebooks: str | None = None, timeout: int = 1800) -> int:
     except (ValueError, FileNotFoundError) as e:
         print(f"book: {e}", file=sys.stderr)
         return 2
-    pages = build(out, notebooks, timeout=timeout)
+    try:
+        pages = build(out, notebooks, timeout=timeout)
+    except OSError as e:  # a full disk (DiskFullError's one line) or an unwritable --out
+        print(f"book: error: {e}", file=sys.stderr)
+        return 2
     failed = [p.stem for p in pages if p.error]
     if failed:
         print(f"notebooks that stopped with an error: {', '.join(failed)}")

@@ -118,3 +118,19 @@ def test_widgets_become_their_values_and_figures():
     assert "widgets" not in nb.metadata
     page = book.notebook_html(_widget_notebook(), "w")
     assert "data:image/png;base64,iVBORw0KGgo=" in page and "views: 4" in page
+
+
+def test_a_full_disk_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    import nbformat
+    from _full_disk import full_tmpfs, last_line
+
+    from mva_tutorial import book
+
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# A page\n" + "x" * 9000)])
+    monkeypatch.setattr(book, "execute_notebook", lambda path, **kw: (nb, 0.1, None))
+    with full_tmpfs(tmp_path) as full:
+        code = book.main(str(full / "site"), "01")
+        err = capsys.readouterr().err
+        assert code == 2 and "Traceback" not in err
+        assert f"error: no space left on {full} while writing {full / 'site'}/" in \
+            last_line(err), last_line(err)

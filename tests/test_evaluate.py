@@ -223,3 +223,19 @@ def test_a_preset_name_evaluates_its_data(tmp_path, ckpt_dir):
                            checkpoints=ckpt_dir, config="tiny", limit=1, order_per_category=0,
                            verbose=False, workers=1)
     assert s["config"] == "tiny" and s["evaluated"] == ["ours"]
+
+
+def test_a_full_disk_is_one_line_and_exit_2(ckpt_dir, tmp_path, capsys):
+    from _full_disk import full_tmpfs, last_line
+
+    with full_tmpfs(tmp_path) as full:
+        code = E.main(["--methods", "ours", "--views", "1", "--split", "test", "--out",
+                       str(full / "results"), "--checkpoints", str(ckpt_dir), "--config",
+                       "tiny", "--per-category", "1", "--order-per-category", "1",
+                       "--orders", "2"])
+        err = capsys.readouterr().err
+        assert code == 2, err[-2000:]
+        assert "Traceback" not in err
+        assert f"error: no space left on {full} while writing {full / 'results'}/" in \
+            last_line(err), last_line(err)
+        assert not [p.name for p in (full / "results").iterdir() if p.name.startswith(".")]

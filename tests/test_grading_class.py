@@ -205,3 +205,20 @@ def test_duplicated_and_metadata_less_cells_are_graded_with_a_warning(tmp_path):
     assert "is in 2 cells" in by[("dup", "closure")]["message"]
     assert by[("lost", "closure")]["points"] == 4, by[("lost", "closure")]
     assert "metadata was lost" in by[("lost", "closure")]["message"]
+
+
+def test_a_full_disk_is_one_line_and_exit_2(tmp_path):
+    from _full_disk import full_tmpfs, last_line
+
+    src = _source(tmp_path)
+    (tmp_path / "subs" / "alice").mkdir(parents=True)
+    (tmp_path / "subs" / "alice" / NB01).write_bytes(MASTER01.read_bytes())
+    with full_tmpfs(tmp_path) as full:
+        res = subprocess.run([sys.executable, "-m", "mva_tutorial.assignments", "grade",
+                              str(tmp_path / "subs"), "--out", str(full / "grades.csv"),
+                              "--source", str(src), "--jobs", "1"], capture_output=True,
+                             text=True, timeout=600)
+        assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr[-2000:]
+        assert last_line(res.stderr) == (f"error: no space left on {full} while writing "
+                                         f"{full / 'grades.csv'}")
+        assert not [p.name for p in full.iterdir() if p.name.startswith(".")]
