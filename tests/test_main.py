@@ -97,3 +97,21 @@ def test_reproduce_config_names_the_preset_and_its_data(tmp_path, monkeypatch, c
     assert calls[0] == "small" and calls[1]["train_config"] == "reduced"
     assert M.main(["reproduce", "--out", out, "--config", "tiny", "--train"]) == 2
     assert "needs --checkpoints" in capsys.readouterr().err
+
+
+def test_a_full_disk_during_reproduce_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    """reproduce writes through evaluate's atomic writes (a full disk there is
+    tests/test_evaluate.py's test); its own summary on a filled tmpfs is the same one line."""
+    from _full_disk import full_tmpfs, last_line
+
+    tiny_root = data.ensure_dataset("tiny")
+    monkeypatch.setattr(data, "ensure_dataset", lambda name: tiny_root)
+    monkeypatch.setattr(evaluate, "reproduce_tables",
+                        lambda out_dir, train=False, **kw: {"evaluated": ["ours"]})
+    with full_tmpfs(tmp_path) as full:
+        (full / "results").mkdir()
+        assert M.main(["reproduce", "--out", str(full / "results")]) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err
+        assert last_line(err) == ("mva_tutorial reproduce: error: no space left on "
+                                  f"{full} while writing {full / 'results' / 'summary.json'}")
