@@ -267,7 +267,8 @@ def _grade_main(args) -> int:
             print(warning, file=sys.stderr)
         rows = grade(args.submissions, args.out, args.source, args.timeout, args.written,
                      jobs=args.jobs, isolation=mode, secret=_secret(args.secret),
-                     resume=args.resume, progress=progress)
+                     resume=args.resume, progress=progress,
+                     hide=(args.secret,) if args.secret else ())
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

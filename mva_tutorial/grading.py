@@ -283,11 +283,12 @@ def _resumed(out: Path, items: list[Item]) -> dict[str, list[dict]]:
 def grade(submissions: str | Path, out: str | Path, source: str | Path = MASTER_DIR,
           timeout: float = 60.0, written: str | Path | None = None, jobs: int = 1,
           isolation: str = "auto", secret: bytes | None = None, resume: bool = False,
-          progress=None) -> list[dict]:
+          progress=None, hide: tuple = ()) -> list[dict]:
     """Grade every student folder of ``submissions`` into the CSV ``out``; return the rows.
 
     ``out`` is checked before grading and rewritten after each student (``resume=True`` keeps
-    the students a killed run finished). ``jobs`` students are graded at once.
+    the students a killed run finished). ``jobs`` students are graded at once. The children
+    see neither ``submissions``, ``source``, ``out`` nor the paths of ``hide``.
     """
     from .checks.core import set_hidden_secret
 
@@ -302,7 +303,8 @@ def grade(submissions: str | Path, out: str | Path, source: str | Path = MASTER_
     items = course_items(source)
     scores = _written_scores(written)
     mode = isolation_mode(isolation)
-    hide = [submissions.resolve(), Path(source).resolve(), out.resolve()]
+    hide = [submissions.resolve(), Path(source).resolve(), out.resolve(),
+            *(Path(p).resolve() for p in hide)]  # the secret's file, for one
     done = _resumed(out, items) if resume else {}
     set_hidden_secret(secret)
     stage: dict[str, Path] = {}

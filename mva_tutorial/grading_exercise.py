@@ -218,7 +218,7 @@ def grade_exercise(cells: list[str], check: str, exercise: str, timeout: float,
     try:
         job = {"cells": cells, "names": names, "forbidden": forbidden,
                "cwd": sandbox.child_job_paths(mode, child.folder),
-               "user": list(sandbox.NOBODY),
+               "user": list(sandbox.NOBODY) if sandbox.can_drop_privileges(mode) else None,
                "limits": {**sandbox.LIMITS, "RLIMIT_CPU": int(timeout + CHILD_START_S)}}
         try:
             wire.write_frame(child.proc.stdin, job)

@@ -75,10 +75,13 @@ def isolation_warning(mode: str) -> str:
     """What ``mode`` does not isolate (empty for ``"namespaces"``)."""
     if mode == "namespaces":
         return ""
+    user = ("" if can_drop_privileges(mode) or os.geteuid() != 0 else
+            " It runs as root: the interpreter sits in a folder the user nobody cannot enter.")
     return ("warning: the students' code runs with limits and a process group of its own, but "
             "not isolated: it can read the master notebooks, the other submissions and the "
-            "network, and a detached process can outlive its exercise. Run the grader as root "
-            "on Linux with util-linux's unshare (in a container: docs/course.md) to isolate it.")
+            "network, and a detached process can outlive its exercise." + user + " Run the "
+            "grader as root on Linux with util-linux's unshare (in a container: "
+            "docs/course.md) to isolate it.")
 
 
 def _body_span(node: ast.FunctionDef) -> tuple[int, int, int]:
@@ -161,6 +164,12 @@ def private_ancestors(hidden: list[str] = ()) -> list[tuple[str, str]]:
                 out.append((str(anc), str(path)))
                 break
     return out
+
+
+def can_drop_privileges(mode: str) -> bool:
+    """Whether the child can run as ``nobody``: in the namespaces (which open the way to the
+    interpreter), or where the interpreter's folders are open to every user."""
+    return mode == "namespaces" or not private_ancestors()
 
 
 _SETUP = """set -e

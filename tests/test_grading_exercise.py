@@ -405,3 +405,26 @@ def test_a_hidden_failure_does_not_echo_the_expected_values():
     res = run([ok, wrapper], check=HIDDEN.format("closure", "my_closure"))
     assert not res.passed and res.message.startswith("a hidden case fails"), res.message
     assert "expected" not in res.message and "got" not in res.message
+
+
+@pytest.mark.parametrize("exercise,fn", [("closure", "my_closure"),
+                                         ("spurious_loss", "my_spurious_loss")])
+def test_the_masters_pass_with_limits_only_too(exercise, fn):
+    """The fallback path grades real answers (their imports included) as the namespaces do."""
+    res = run(master(exercise), exercise, fn, isolation="limits")
+    assert res.passed, res.message
+
+
+@needs_namespaces
+def test_the_child_has_no_network(tmp_path):
+    cell = """
+    import socket
+    def my_probe():
+        try:
+            socket.create_connection(("127.0.0.1", 9), timeout=2).close()
+            return "connected"
+        except OSError as exc:
+            return type(exc).__name__
+    """
+    res = _probe(cell, "got = my_probe()\nassert got != 'connected', got\n", tmp_path)
+    assert res.passed, res.message
