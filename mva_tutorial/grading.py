@@ -194,8 +194,12 @@ def grade_student(folder: Path, items: list[Item], timeout: float = 60.0,
         order = sorted({i for i in earlier if i is not None and i < index}) + [index]
         if item.grade_id not in stage:
             stage[item.grade_id] = _stage(item.grade_id)
-        outcome = grade_exercise([cells[i].source for i in order], item.check, item.grade_id,
-                                 timeout, mode, stage[item.grade_id], hide)
+        try:
+            outcome = grade_exercise([cells[i].source for i in order], item.check,
+                                     item.grade_id, timeout, mode, stage[item.grade_id], hide)
+        except Exception as exc:  # noqa: BLE001  (one submission never stops the class)
+            outcome = Outcome(False, f"the grader could not grade this exercise "
+                                     f"({type(exc).__name__}: {str(exc)[:200]}); grade it by hand")
         row["points"] = item.points if outcome.passed else 0.0
         row["message"] = "; ".join([outcome.message, *filter(None, [warning]),
                                     *outcome.warnings])

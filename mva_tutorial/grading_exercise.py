@@ -201,6 +201,17 @@ def _failure(exc: BaseException, hidden: bool) -> str:
     return "a hidden case fails: " + "\n".join(keep)
 
 
+def _ready(frame, names: list[str]) -> tuple[dict[str, str], list[tuple[int, str, str]]]:
+    """The child's "ready" frame, checked: ``({name: kind}, [(cell, type, message)])`` for the
+    ``names`` the check takes (anything else raises: the child is not trusted)."""
+    if not isinstance(frame, dict) or frame.get("ready") is not True:
+        raise ValueError("not a ready frame")
+    defined = {str(k): str(v) for k, v in dict(frame.get("defined", {})).items() if k in names}
+    errors = [(int(e["cell"]), str(e["type"]), str(e["message"]))
+              for e in list(frame.get("errors", []))]
+    return defined, errors
+
+
 def grade_exercise(cells: list[str], check: str, exercise: str, timeout: float,
                    mode: str, package, hide: list) -> Outcome:
     """Run the student's ``cells`` (the last is the graded exercise) in a child and the master
@@ -236,11 +247,16 @@ def grade_exercise(cells: list[str], check: str, exercise: str, timeout: float,
         except (BrokenPipeError, OSError, wire.WireError):
             return Outcome(False, "the exercise's process ended while running the cells: "
                                   f"{_ended(child)}")
+        try:
+            defined, errors = _ready(ready, names)
+        except (AttributeError, KeyError, TypeError, ValueError):
+            return Outcome(False, "the exercise's process sent something that is not its "
+                                  "answer (a frame written by the student's code?)")
         warnings = tuple(
-            f"{'the exercise cell' if e['cell'] == len(cells) - 1 else 'an earlier exercise cell'}"
-            f" raised {e['type']}: {e['message'][:200]}" for e in ready.get("errors", ()))
+            f"{'the exercise cell' if cell == len(cells) - 1 else 'an earlier exercise cell'}"
+            f" raised {kind}: {text[:200]}" for cell, kind, text in errors)
         ns: dict = {"__name__": "__main__"}
-        for name, what in dict(ready.get("defined", {})).items():
+        for name, what in defined.items():
             ns[name] = StudentFunction(name, child, deadline) if what == "function" else \
                 wire.decode_result({"__kind__": "other", "type": str(what),
                                     "repr": f"<a {what}>"}, [])

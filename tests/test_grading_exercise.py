@@ -428,3 +428,19 @@ def test_the_child_has_no_network(tmp_path):
     """
     res = _probe(cell, "got = my_probe()\nassert got != 'connected', got\n", tmp_path)
     assert res.passed, res.message
+
+
+def test_a_forged_ready_frame_is_refused_not_a_crash():
+    """The student's code writes its own frames on the answer pipe before the child's."""
+    cell = """
+    import io, os, struct, torch
+    def _frame(obj):
+        buf = io.BytesIO()
+        torch.save(obj, buf)
+        return struct.pack(">Q", len(buf.getvalue())) + buf.getvalue()
+    os.write(int(os.environ["MVA_ANSWER_FD"]), _frame(["not", "a", "dict"]))
+    def my_closure(points, sym, n=16):
+        return points
+    """
+    res = run(cell)
+    assert not res.passed and "not its answer" in res.message, res.message
