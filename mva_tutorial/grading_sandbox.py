@@ -152,7 +152,7 @@ def _prefixes() -> list[Path]:
 
 def private_ancestors(hidden: list[str] = ()) -> list[tuple[str, str]]:
     """``(ancestor, needed)`` for each folder the interpreter needs (its prefixes) that sits
-    under a folder others cannot enter (``/root/.pyenv/...`` under ``/root``, mode 700) or
+    under a folder others cannot enter (an interpreter in a home folder of mode 700) or
     under one of ``hidden`` (a virtual environment in ``/tmp``): the child, as ``nobody``,
     sees ``needed`` through a bind mount in an open, otherwise empty ``ancestor``."""
     out = []

@@ -2,6 +2,7 @@
 temporary folder and filled to the last byte (skipped where this process cannot mount one)."""
 
 import contextlib
+import os
 import subprocess
 from pathlib import Path
 
@@ -9,8 +10,9 @@ import pytest
 
 
 @contextlib.contextmanager
-def full_tmpfs(tmp_path: Path):
-    """Yield a folder on a tmpfs with no free byte left; unmount it afterwards."""
+def full_tmpfs(tmp_path: Path, fill: bool = True):
+    """Yield a folder on a 64 KiB tmpfs, with no free byte left when ``fill``; unmount it
+    afterwards."""
     full = tmp_path / "full"
     full.mkdir()
     mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(full)],
@@ -18,8 +20,8 @@ def full_tmpfs(tmp_path: Path):
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.decode()[:200]}")
     try:
-        with open(full / "ballast", "wb", buffering=0) as f:
-            for size in (4096, 1):  # pages, then the last bytes
+        with open(full / "ballast" if fill else os.devnull, "wb", buffering=0) as f:
+            for size in (4096, 1) if fill else ():  # pages, then the last bytes
                 try:
                     while True:
                         f.write(b"\0" * size)

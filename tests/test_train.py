@@ -441,13 +441,9 @@ def test_a_full_disk_is_one_line_and_exit_2(tmp_path):
     """Training into a 64 KiB tmpfs: the first file that does not fit ends the run with
     ``error: no space left on MOUNT while writing PATH`` and exit 2, no traceback and no
     temporary file left (skipped where this process cannot mount a tmpfs)."""
-    full = tmp_path / "full"
-    full.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(full)],
-                             capture_output=True)
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.decode()[:200]}")
-    try:
+    from _full_disk import full_tmpfs
+
+    with full_tmpfs(tmp_path, fill=False) as full:
         out = subprocess.run([sys.executable, "-m", "mva_tutorial.train", "--config", "tiny",
                               "--out", str(full / "run")], capture_output=True, text=True,
                              timeout=300, env={**os.environ, "TQDM_DISABLE": "1"})
@@ -457,5 +453,3 @@ def test_a_full_disk_is_one_line_and_exit_2(tmp_path):
         assert lines[-1].startswith(f"mva_tutorial.train: error: no space left on {full} "
                                     f"while writing {full / 'run'}/"), lines[-1]
         assert not [p.name for p in (full / "run").iterdir() if p.name.startswith(".")]
-    finally:
-        subprocess.run(["umount", str(full)], check=False)
