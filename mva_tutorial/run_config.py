@@ -37,16 +37,17 @@ priced by each method's own seconds per step (``python benchmarks/bench_budget.p
 prints this table; the figures and the CPU are in docs/performance.md): a method with cheaper
 steps gets more of them. 3D-R2N2 has no warm-up stage."""
 
-UNIFORM_TYPES = 0.6
+UNIFORM_TYPES = 0.3
 """The share of the warm-up with f_theta's type probabilities held uniform in the type
-schedule (``--uniform-types 0.6``; DESIGN.md section 7; the paper gives none).
+schedule (``--uniform-types 0.3``; DESIGN.md section 7; the paper gives none).
 
 For the first ``round(uniform_types * pretrain_steps)`` warm-up steps, L_c and L_s see
 ``P^g = 1 / G`` for every type, so all G coordinate heads learn at the same weight and none is
 given up early; then the probability head starts from zero (``P`` uniform) and the types
 compete on the objective L_c + w_s L_s as it stands (``experiments/type_schedule.py``
-measured it). The presets keep the plain warm-up (``uniform_types = 0``), the recipe of the
-shipped checkpoints."""
+measured it). The ``reduced`` preset uses it (``ours`` is trained with it; the one-type
+methods are unchanged by it); the ``tiny`` preset keeps the plain warm-up (``uniform_types =
+0``)."""
 
 MODEL_SIZES = ("default", "tiny")  # the sizes mva_tutorial.methods.model_config takes
 
@@ -138,7 +139,8 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
-                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items())),
+                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items()),
+                      uniform_types=UNIFORM_TYPES),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
                    batch_size=2, val_every=10, val_objects=8, lr=1e-3),
 }
@@ -219,7 +221,7 @@ class TrainConfig:
     detach_coords: bool = True
     weights: dict | None = None  # loss term -> weight; None: the method's defaults
     types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
-    uniform_types: float = 0.0  # share of the warm-up with P held uniform (0.6: UNIFORM_TYPES)
+    uniform_types: float = 0.0  # share of the warm-up with P held uniform (UNIFORM_TYPES)
     fast: bool = True  # the fast path (mva_tutorial.fast.fast_step); --no-fast: the plain one
     select: bool = True  # each stage ends with its best validated state (mva_tutorial.selection)
 
@@ -252,9 +254,9 @@ def uniform_type_steps(cfg: TrainConfig) -> int:
     """The warm-up steps of ``cfg`` with the type probabilities held uniform: the first
     ``round(cfg.uniform_types * cfg.pretrain_steps)``.
 
-    >>> uniform_type_steps(TrainConfig.from_preset("reduced", uniform_types=UNIFORM_TYPES))
-    3000
-    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))  # the presets' plain warm-up
+    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))  # 30 % of 5,000 warm-up steps
+    1500
+    >>> uniform_type_steps(TrainConfig.from_preset("tiny"))  # the tiny preset's plain warm-up
     0
     """
     return int(round(check_fraction(cfg.uniform_types, "uniform_types") * cfg.pretrain_steps))

@@ -295,8 +295,9 @@ def main(argv=None) -> int:
                         "package's variant that trains for every view count)")
     p.add_argument("--uniform-types", type=float, default=None, metavar="F",
                    help="share of the warm-up with the type probabilities held uniform, "
-                        "before the types compete: the type schedule, 0.6 "
-                        "(run_config.UNIFORM_TYPES); default 0, the plain warm-up")
+                        "before the types compete: the type schedule (default: the preset's, "
+                        "0.3 for reduced, run_config.UNIFORM_TYPES; 0 for tiny); 0 is the plain "
+                        "warm-up")
     p.add_argument("--no-detach", action="store_true",
                    help="let the task losses reach the coordinates and probabilities")
     p.add_argument("--types", default=None,
