@@ -1,4 +1,4 @@
-"""``python -m mva_tutorial [status|selfcheck|reproduce|types|book]``: the main entry point.
+"""``mva-tutorial COMMAND`` (or ``python -m mva_tutorial COMMAND``): the one entry point.
 
 - ``status`` (default): what is installed, which renderer backend works, which datasets and
   checkpoints are present.
@@ -8,12 +8,17 @@
   evaluates the shipped checkpoints that exist and writes ``results/``. ``--config`` names the
   preset as in ``train`` and ``evaluate`` (``reduced``, its alias ``small``, or ``tiny`` with
   ``--checkpoints DIR``); ``--train`` retrains every method at that preset first.
+- ``train``, ``evaluate``, ``data``, ``assignments``: the commands of
+  :mod:`mva_tutorial.train`, :mod:`mva_tutorial.evaluate`, :mod:`mva_tutorial.data` and
+  :mod:`mva_tutorial.assignments`, with their own options (``mva-tutorial train --help``); the
+  ``python -m mva_tutorial.train`` forms are the same commands.
 - ``types CHECKPOINT [--split val]``: the type audit, ``python -m mva_tutorial.analysis
   types`` (:mod:`mva_tutorial.type_report`): does f_theta put its probability on each
   object's cheapest symmetry type?
-- ``book --out DIR [--notebooks 01,03]``: executes the notebooks in fresh kernels and writes the
-  tutorial as a static site, one HTML page per notebook with its figures and ``DIR/index.html``
-  (``mva_tutorial.book``).
+- ``book --out DIR [--notebooks 01,03] [--instructor]``: the tutorial as a static site that
+  reads offline (:mod:`mva_tutorial.book`).
+- ``notebooks --out DIR [--student]``: copies the notebooks into a folder to work in
+  (:mod:`mva_tutorial.notebook_files`), the way to get them from a wheel install.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import time
 from pathlib import Path
 
 from .paths import cache_dir, checkpoint_dir
+from .progress import add_quiet_argument
 from .run_config import dataset_config, preset, preset_names
 from .version import __version__
 
@@ -136,14 +142,28 @@ def reproduce(out: str = "results", train: bool = False, config: str = "reduced"
     return 0
 
 
+# subcommand -> (module whose main(argv) runs it, one line of help); each parses its own options
+DELEGATED = {
+    "train": ("mva_tutorial.train", "train a method at a preset (--method, --config, --out)"),
+    "evaluate": ("mva_tutorial.evaluate", "evaluate checkpoints on a split (IoU, L1)"),
+    "data": ("mva_tutorial.data.cli", "build or check the procedural datasets"),
+    "assignments": ("mva_tutorial.assignments", "student notebooks for a course, and grading"),
+    "types": ("mva_tutorial.type_report", "does f_theta infer the symmetry? CHECKPOINT "
+              "[--split val]"),
+    "notebooks": ("mva_tutorial.notebook_files", "copy the notebooks into a folder to work in "
+                  "(--out DIR [--student])"),
+}
+
+
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m mva_tutorial", description=__doc__,
+    p = argparse.ArgumentParser(prog="mva-tutorial", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="cmd")
-    sub.add_parser("status", help="what is installed and built")
+    sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
+    sub.add_parser("status", help="what is installed and built (the default)")
     sub.add_parser("selfcheck", help="a few seconds of end-to-end checks")
     r = sub.add_parser("reproduce", help="the main job: data, checks, evaluation, results/")
     r.add_argument("--out", default="results")
+    add_quiet_argument(r)
     r.add_argument("--train", action="store_true", help="retrain the methods first")
     r.add_argument("--config", default="reduced", choices=preset_names(),
                    help="the preset, as in python -m mva_tutorial.train: reduced (default; its "
@@ -151,22 +171,21 @@ def main(argv=None) -> int:
     r.add_argument("--checkpoints", default=None,
                    help="the checkpoints to evaluate (and --train into); default: "
                         "data_small/checkpoints")
-    sub.add_parser("types", help="does f_theta infer the symmetry? CHECKPOINT [--split val] "
-                   "(mva_tutorial.type_report)", add_help=False)
-    b = sub.add_parser("book", help="execute the notebooks and write them as a static site")
-    b.add_argument("--out", required=True, help="folder for index.html and one page a notebook")
-    b.add_argument("--notebooks", default=None, help="comma-separated numbers, e.g. 01,03")
-    b.add_argument("--timeout", type=int, default=1800, help="seconds a cell may run")
+    for name, (_, line) in DELEGATED.items():
+        sub.add_parser(name, help=line, add_help=False)
+    b = sub.add_parser("book", help="the notebooks as a static site that reads offline")
+    add_book_arguments(b)
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["types"]:  # its own parser: python -m mva_tutorial.analysis types
-        from . import type_report
+    if argv[:1] and argv[0] in DELEGATED:  # its own parser, its own --help
+        import importlib
 
-        return type_report.main(argv)
+        module = importlib.import_module(DELEGATED[argv[0]][0])
+        return module.main(argv if argv[0] == "types" else argv[1:])
     args = p.parse_args(argv)
     if args.cmd == "book":
         from . import book
 
-        return book.main(args.out, args.notebooks, timeout=args.timeout)
+        return book.main_from_args(args)
     if args.cmd in (None, "status"):
         for k, v in status().items():
             print(f"{k:12s} {v}")
@@ -180,6 +199,19 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as e:  # a user's error: one line, no traceback
         print(f"mva_tutorial reproduce: error: {e}", file=sys.stderr)
         return 2
+
+
+def add_book_arguments(b: argparse.ArgumentParser) -> None:
+    """The ``book`` subcommand's options (its parser is built here, its work in ``book``)."""
+    b.add_argument("--out", required=True, help="folder for index.html and one page a notebook")
+    b.add_argument("--notebooks", default=None, help="comma-separated numbers, e.g. 01,03")
+    b.add_argument("--instructor", action="store_true",
+                   help="include the solutions, model answers, rubrics and hidden tests (the "
+                        "public build hides them)")
+    b.add_argument("--rerun", action="store_true",
+                   help="execute every notebook again, even when its cached run is current")
+    b.add_argument("--timeout", type=int, default=1800, help="seconds a cell may run")
+    add_quiet_argument(b)
 
 
 if __name__ == "__main__":

@@ -52,6 +52,7 @@ from .markers import (
     strip_hidden_tests,
     strip_solution,
 )
+from .progress import add_quiet_argument
 
 __all__ = ["BEGIN", "BEGIN_HIDDEN", "CODE_STUB", "END", "END_HIDDEN", "MARKDOWN_STUB",
            "MASTER_DIR", "TAG", "StudentNotebook", "build", "main", "make_student_notebook",
@@ -191,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="comma-separated notebook numbers, e.g. 01,03 (default: all)")
     b.add_argument("--source", default=str(MASTER_DIR), help="folder of the master notebooks")
     g = sub.add_parser("grade", help="grade the students' exercises into a CSV")
+    add_quiet_argument(g)
     g.add_argument("submissions", help="folder with one folder of notebooks per student")
     g.add_argument("--out", default="grades.csv", help="the CSV to write")
     g.add_argument("--timeout", type=float, default=60.0,

@@ -1,48 +1,58 @@
-"""``python -m mva_tutorial book --out site/``: the executed tutorial as a static site.
+"""``mva-tutorial book --out site/``: the executed tutorial as a static site that reads offline.
 
-Each selected notebook runs top to bottom in a fresh kernel (nbclient), in the ``notebooks/``
-folder as its working directory, exactly as ``pytest`` and a student run it; a progress bar per
-notebook counts its code cells. Each executed notebook becomes one self-contained HTML page
-(nbconvert's ``HTMLExporter``, JupyterLab's look): every figure is embedded as a base64 PNG
-(``data:image/png;base64,...``), and images that the markdown links from files are embedded too,
-so the pages read offline in any browser. A widget (a slider, say) needs a kernel to redraw, so
-its page shows what it showed when the notebook ran: its values as a line of text and the
-figures of its ``Output`` widgets. ``index.html`` holds the pipeline figure and the notebook
-table with a link to each page.
+Each selected notebook runs top to bottom in a fresh kernel (nbclient), in its own folder as
+the working directory, exactly as ``pytest`` and a student run it; a progress bar per notebook
+counts its code cells. A run is kept in the cache (:func:`book_cache_dir`) under a key made of the
+notebook's bytes, the package's source, the shipped checkpoints and the versions of Python and
+torch, so an unchanged notebook is not executed again (``--rerun`` forces it).
+
+Each run becomes one HTML page (:mod:`mva_tutorial.book_pages`): JupyterLab's look, every
+figure embedded, formulas typeset by a copy of MathJax inside the site (``_static/mathjax``,
+no CDN), and on every page a navigation bar to the index, the previous and the next page and
+a list of all pages. The public build shows each exercise as the student's copy shows it (no
+solution, model answer, rubric or hidden test) with the outputs of the complete run;
+``--instructor`` shows the masters whole. ``index.html`` holds the pipeline figure and the
+notebook table with each notebook's summary (its metadata ``mva_tutorial.summary``).
 
 A notebook whose cell raises still gets its page, with the traceback where the cell stopped; the
-index marks it and the command exits with status 1. The notebook files are never written.
+index marks it, it is not cached, and the command exits with status 1. The notebook files are
+never written.
 
-    python -m mva_tutorial book --out site/                    # all notebooks
-    python -m mva_tutorial book --out site/ --notebooks 01,03  # some of them
+    mva-tutorial book --out site/                      # all notebooks, the public build
+    mva-tutorial book --out site/ --notebooks 01,03    # some of them
+    mva-tutorial book --out site_instructor/ --instructor
 """
 
 from __future__ import annotations
 
-import base64
-import html
-import io
-import re
+import hashlib
+import json
+import os
+import platform
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from ._validate import atomic_write_text
+from .notebook_files import select_notebooks
+from .paths import PACKAGE_DIR, cache_dir, checkpoint_dir
+from .progress import progress_on
 
-REPO = Path(__file__).resolve().parents[1]
-NOTEBOOK_DIR = REPO / "notebooks"
+__all__ = ["Page", "build", "cache_key", "execute_notebook", "main", "select_notebooks"]
 
 
 @dataclass
 class Page:
-    """One notebook's page: its file names, title, summary, run time and error, if any."""
+    """One notebook's page: its file names, title, summary, run time, error and whether the
+    run came from the cache."""
 
     stem: str
     title: str
     summary: str
     seconds: float
     error: str | None = None
+    cached: bool = False
 
     @property
     def number(self) -> str:
@@ -53,42 +63,57 @@ class Page:
         return f"{self.stem}.html"
 
 
-def select_notebooks(numbers: str | None = None, folder: Path = NOTEBOOK_DIR) -> list[Path]:
-    """The notebooks ``NN_*.ipynb`` of ``folder``, all or those whose numbers are listed.
-
-    ``numbers`` is a comma-separated list such as ``"01,03"`` (``"1"`` means ``01``). An unknown
-    number raises ``ValueError`` naming the notebooks there are.
-    """
-    paths = sorted(Path(folder).glob("[0-9][0-9]_*.ipynb"))
-    if not paths:
-        raise FileNotFoundError(f"no notebooks NN_*.ipynb in {folder}")
-    if not numbers:
-        return paths
-    by_number = {p.name[:2]: p for p in paths}
-    wanted = [n.strip().zfill(2) for n in numbers.split(",") if n.strip()]
-    unknown = [n for n in wanted if n not in by_number]
-    if unknown:
-        raise ValueError(f"no notebook numbered {', '.join(unknown)}; there are "
-                         f"{', '.join(sorted(by_number))}")
-    return [by_number[n] for n in dict.fromkeys(wanted)]
-
-
-def _readme_summaries() -> dict[str, str]:
-    """What each notebook teaches, from the README's notebook table (stem -> markdown text)."""
-    readme = REPO / "README.md"
-    if not readme.exists():
-        return {}
-    rows = re.findall(r"^\| `(\d\d_[A-Za-z0-9_]+)` \| (.+?) \|$", readme.read_text(), re.M)
-    return dict(rows)
-
-
 def _title(nb) -> str:
     for cell in nb.cells:
         if cell.cell_type == "markdown":
-            m = re.search(r"^#\s+(.+)$", cell.source, re.M)
-            if m:
-                return m.group(1).strip()
+            for line in cell.source.splitlines():
+                if line.startswith("# "):
+                    return line[2:].strip()
     return ""
+
+
+def summary(nb) -> str:
+    """What the notebook teaches, one line of markdown: its metadata ``mva_tutorial.summary``
+    (the README's notebook table shows the same lines; ``tests/test_book.py`` compares)."""
+    meta = nb.metadata.get("mva_tutorial", {})
+    return str(meta.get("summary", "")) if isinstance(meta, dict) else ""
+
+
+def _tree_digest(root: Path, patterns: tuple[str, ...]) -> str:
+    h = hashlib.sha256()
+    for pattern in patterns:
+        for path in sorted(root.rglob(pattern)):
+            if path.is_file() and "__pycache__" not in path.parts and ".running." not in path.name:
+                h.update(path.relative_to(root).as_posix().encode() + b"\0")
+                h.update(hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
+
+
+def _package_digest() -> str:
+    """The package's source (``*.py``, the book's templates), the shipped checkpoints and the
+    Python and torch versions, as one digest."""
+    import torch
+
+    h = hashlib.sha256(_tree_digest(PACKAGE_DIR, ("*.py", "*.j2", "*.css", "*.json")).encode())
+    if checkpoint_dir().is_dir():
+        h.update(_tree_digest(checkpoint_dir(), ("*.pt",)).encode())
+    h.update(f"{platform.python_version()} {torch.__version__}".encode())
+    return h.hexdigest()
+
+
+def cache_key(path: str | Path) -> str:
+    """The key of a notebook's run: its bytes and :func:`_package_digest`. Either changing
+    means the notebook runs again."""
+    h = hashlib.sha256(Path(path).read_bytes())
+    h.update(_package_digest().encode())
+    return h.hexdigest()[:24]
+
+
+def book_cache_dir() -> Path:
+    """Where the book keeps its runs: ``MVA_BOOK_CACHE`` when set, else ``<cache>/book``
+    (:func:`mva_tutorial.paths.cache_dir`)."""
+    env = os.environ.get("MVA_BOOK_CACHE")
+    return Path(env).expanduser() if env else cache_dir() / "book"
 
 
 def execute_notebook(path: Path, timeout: int = 1800, kernel_name: str = "python3",
@@ -105,7 +130,7 @@ def execute_notebook(path: Path, timeout: int = 1800, kernel_name: str = "python
 
     nb = nbformat.read(path, as_version=4)
     n_code = sum(c.cell_type == "code" for c in nb.cells)
-    bar = tqdm(total=n_code, desc=path.stem[:28], unit="cell", disable=not progress)
+    bar = tqdm(total=n_code, desc=path.stem[:28], unit="cell", disable=not progress_on(progress))
     client = NotebookClient(nb, timeout=timeout, kernel_name=kernel_name,
                             resources={"metadata": {"path": str(path.parent)}},
                             on_cell_executed=lambda **kw: bar.update(1))
@@ -119,189 +144,75 @@ def execute_notebook(path: Path, timeout: int = 1800, kernel_name: str = "python
     return nb, time.monotonic() - t0, error
 
 
-_INLINE_MATH = re.compile(r"(?<![\\$])\$(?!\$)([^$\n]+?)\$")
-
-
-def _pipes_in_math(source: str) -> str:
-    """``|`` inside inline math as ``\\vert``: nbconvert's markdown reads it as a table column
-    (JupyterLab takes the math out first), e.g. ``| $|g(x)|$ |`` in a table header."""
-    return _INLINE_MATH.sub(lambda m: "$" + m.group(1).replace("|", r"\vert ") + "$", source)
-
-
-WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
-WIDGET_STATE = "application/vnd.jupyter.widget-state+json"
-
-
-def static_widgets(nb) -> int:
-    """Replace each widget output of ``nb`` by what it showed when the cell ran; in place.
-
-    A static page has no kernel, so a slider cannot redraw anything; and the widget's own
-    JavaScript comes from a CDN. Instead, the page shows the widget's controls as one line of
-    text (e.g. ``views: 4 | surface seen: 63 %``) and, as ordinary outputs, the figures its
-    ``Output`` widgets held. Returns the number of widget outputs replaced.
-    """
+def cached_run(path: Path, rerun: bool = False, timeout: int = 1800, progress: bool = True):
+    """``(nb, seconds, error, cached)``: the notebook's run from the cache when its key
+    (:func:`cache_key`) is there, else a fresh run, kept in the cache when it ran clean."""
     import nbformat
 
-    state = nb.metadata.get("widgets", {}).get(WIDGET_STATE, {}).get("state", {})
-
-    def walk(model_id, seen, texts, outputs):
-        if model_id in seen or model_id not in state:
-            return
-        seen.add(model_id)
-        model = state[model_id]
-        st, name = model.get("state", {}), model.get("model_name", "")
-        if name == "OutputModel":
-            outputs.extend(st.get("outputs", []))
-        elif name == "LabelModel" and st.get("value"):
-            texts.append(str(st["value"]))
-        elif "value" in st and name.endswith(("SliderModel", "CheckboxModel", "DropdownModel",
-                                              "TextModel")):
-            label = st.get("description") or name.removesuffix("Model")
-            value = st["value"]
-            if "_options_labels" in st and isinstance(value, int):
-                value = st["_options_labels"][value]
-            texts.append(f"{label}: {value}")
-        for ref in st.get("children", []):
-            if isinstance(ref, str) and ref.startswith("IPY_MODEL_"):
-                walk(ref[len("IPY_MODEL_"):], seen, texts, outputs)
-
-    replaced = 0
-    for cell in nb.cells:
-        if cell.cell_type != "code":
-            continue
-        new = []
-        for out in cell.get("outputs", []):
-            view = out.get("data", {}).get(WIDGET_VIEW) if "data" in out else None
-            if not view:
-                new.append(out)
-                continue
-            texts, outputs = [], []
-            walk(view.get("model_id"), set(), texts, outputs)
-            line = " | ".join(texts)
-            new.append(nbformat.v4.new_output(
-                "stream", name="stdout",
-                text=f"[interactive widget in Jupyter; as it ran] {line}\n".replace("] \n", "]\n")))
-            new.extend(nbformat.from_dict(o) for o in outputs)
-            replaced += 1
-        cell.outputs = new
-    nb.metadata.pop("widgets", None)
-    return replaced
-
-
-def notebook_html(nb, title: str) -> str:
-    """One self-contained HTML page of an executed notebook, every image embedded.
-
-    Figures are embedded as the notebook holds them (base64 PNG), widgets as the figures and
-    values they showed (``static_widgets``); the math is typeset by
-    MathJax, which the page loads from its CDN when online (offline it shows the TeX source).
-    """
-    import copy
-
-    from nbconvert import HTMLExporter
-
-    nb = copy.deepcopy(nb)
-    static_widgets(nb)
-    for cell in nb.cells:
-        if cell.cell_type == "markdown":
-            cell.source = _pipes_in_math(cell.source)
-    exporter = HTMLExporter(template_name="lab", embed_images=True)
-    body, _ = exporter.from_notebook_node(nb, resources={"metadata": {"name": title}})
-    return body
-
-
-def _png_data_uri(fig) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def _md_inline(text: str) -> str:
-    """The README table's inline markdown (code spans, $...$) as escaped HTML."""
-    out = html.escape(text)
-    out = re.sub(r"`([^`]+)`", r"<code>\1</code>", out)
-    return re.sub(r"\$([^$]+)\$", r"<i>\1</i>", out)
-
-
-def index_html(pages: list[Page]) -> str:
-    """The site's front page: the pipeline figure and the table of notebooks, linked."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    from .viz import plot_pipeline
-
-    fig = plot_pipeline()
-    pipeline = _png_data_uri(fig)
-    plt.close(fig)
-    rows = []
-    for p in pages:
-        status = ('<span class="bad">stopped with an error</span>' if p.error
-                  else f"ran in {p.seconds:.0f} s")
-        rows.append(f'<tr><td>{p.number}</td><td><a href="{html.escape(p.href)}">'
-                    f"{_md_inline(p.title or p.stem)}</a></td><td>{_md_inline(p.summary)}</td>"
-                    f"<td>{status}</td></tr>")
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<title>mva_tutorial: Object-Centric Multi-View Aggregation, the executed tutorial</title>
-<style>
-body {{ font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em;
-       color: #222; line-height: 1.45; }}
-table {{ border-collapse: collapse; width: 100%; }}
-th, td {{ border: 1px solid #ccc; padding: 0.4em 0.6em; text-align: left; vertical-align: top; }}
-th {{ background: #f3f3f3; }}
-img {{ max-width: 100%; }}
-.bad {{ color: #b00; font-weight: bold; }}
-</style></head>
-<body>
-<h1>Object-Centric Multi-View Aggregation, taught end to end</h1>
-<p>The notebooks of <code>mva_tutorial</code>, executed, with every figure embedded. They
-implement the paper <i>Object-Centric Multi-View Aggregation</i> (Tulsiani, Litany, Qi, Wang,
-Guibas; <a href="https://arxiv.org/abs/2007.10300">arXiv:2007.10300</a>) at reduced scale, on a
-procedural dataset. Run them yourself with <code>jupyter lab notebooks/</code>.</p>
-<p><img id="pipeline" alt="The pipeline, each part marked with the notebook that teaches it"
-src="{pipeline}"></p>
-<table>
-<thead><tr><th>#</th><th>notebook</th><th>what it teaches</th><th>this build</th></tr></thead>
-<tbody>
-{chr(10).join(rows)}
-</tbody></table>
-<p>Built by <code>python -m mva_tutorial book</code>.</p>
-</body></html>
-"""
+    folder = book_cache_dir()
+    key = cache_key(path)
+    nb_file, meta_file = folder / f"{path.stem}-{key}.ipynb", folder / f"{path.stem}-{key}.json"
+    if not rerun and nb_file.exists() and meta_file.exists():
+        try:
+            meta = json.loads(meta_file.read_text())
+            return nbformat.read(nb_file, as_version=4), float(meta["seconds"]), None, True
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged entry: run again and replace it
+    nb, seconds, error = execute_notebook(path, timeout=timeout, progress=progress)
+    if error is None:
+        folder.mkdir(parents=True, exist_ok=True)
+        for old in folder.glob(f"{path.stem}-*"):  # one entry a notebook
+            old.unlink(missing_ok=True)
+        atomic_write_text(nb_file, nbformat.writes(nb))
+        atomic_write_text(meta_file, json.dumps({"seconds": seconds, "source": str(path)}))
+    return nb, seconds, error, False
 
 
 def build(out: str | Path, notebooks: str | None = None, timeout: int = 1800,
-          progress: bool = True) -> list[Page]:
-    """Execute the selected notebooks and write ``out/<stem>.html`` and ``out/index.html``."""
+          progress: bool = True, instructor: bool = False, rerun: bool = False,
+          source: str | Path | None = None) -> list[Page]:
+    """Execute (or take from the cache) the selected notebooks and write ``out/<stem>.html``,
+    ``out/index.html`` and ``out/_static``. ``instructor`` keeps the solutions in the pages."""
+    import nbformat
+
+    from . import book_pages
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = select_notebooks(notebooks)
-    summaries = _readme_summaries()
-    pages = []
+    paths = select_notebooks(notebooks, source)
+    book_pages.copy_static(out)
+    runs, pages = [], []
     for path in paths:
-        nb, seconds, error = execute_notebook(path, timeout=timeout, progress=progress)
+        nb, seconds, error, cached = cached_run(path, rerun, timeout, progress)
         title = _title(nb) or path.stem
-        page = Page(path.stem, title, summaries.get(path.stem, ""), seconds, error)
-        atomic_write_text(out / page.href, notebook_html(nb, title))
-        pages.append(page)
-        state = "stopped with an error" if error else "ok"
-        print(f"{path.name}: {state}, {seconds:.0f} s -> {out / page.href}", flush=True)
-    atomic_write_text(out / "index.html", index_html(pages))
-    print(f"wrote {out / 'index.html'} ({len(pages)} notebooks)")
+        pages.append(Page(path.stem, title, summary(nbformat.read(path, as_version=4)),
+                          seconds, error, cached))
+        runs.append(nb)
+        state = "stopped with an error" if error else ("cached" if cached else "ran")
+        print(f"{path.name}: {state}, {seconds:.0f} s", flush=True)
+    entries = [book_pages.nav_entry(p.stem, p.title) for p in pages]
+    for i, (page, nb) in enumerate(zip(pages, runs)):
+        if not instructor:
+            nb, _ = book_pages.public_view(nb, page.stem)
+        atomic_write_text(out / page.href, book_pages.page_html(nb, page.title, entries, i))
+    atomic_write_text(out / "index.html", book_pages.index_html(pages, instructor))
+    kind = "instructor" if instructor else "public"
+    print(f"wrote {out / 'index.html'} ({len(pages)} notebooks, the {kind} build)")
     return pages
 
 
-def main(out: str, notebooks: str | None = None, timeout: int = 1800) -> int:
-    """The ``book`` subcommand: 0 when every notebook ran, 1 when one stopped, 2 on bad input."""
+def main_from_args(args) -> int:
+    """The ``book`` subcommand: 0 when every notebook ran, 1 when one stopped, 2 on bad input.
+    ``args`` are the options of :func:`mva_tutorial.__main__.add_book_arguments`."""
     try:
-        select_notebooks(notebooks)
+        select_notebooks(args.notebooks)
     except (ValueError, FileNotFoundError) as e:
         print(f"book: {e}", file=sys.stderr)
         return 2
     try:
-        pages = build(out, notebooks, timeout=timeout)
-    except OSError as e:  # a full disk (DiskFullError's one line) or an unwritable --out
+        pages = build(args.out, args.notebooks, timeout=args.timeout, progress=not args.quiet,
+                      instructor=args.instructor, rerun=args.rerun)
+    except (OSError, ModuleNotFoundError) as e:  # a full disk, an unwritable --out, no extra
         print(f"book: error: {e}", file=sys.stderr)
         return 2
     failed = [p.stem for p in pages if p.error]
@@ -309,3 +220,12 @@ def main(out: str, notebooks: str | None = None, timeout: int = 1800) -> int:
         print(f"notebooks that stopped with an error: {', '.join(failed)}")
         return 1
     return 0
+
+
+def main(out: str, notebooks: str | None = None, timeout: int = 1800,
+         instructor: bool = False, rerun: bool = False, quiet: bool = False) -> int:
+    """:func:`main_from_args` with the options as arguments."""
+    import argparse
+
+    return main_from_args(argparse.Namespace(out=out, notebooks=notebooks, timeout=timeout,
+                                             instructor=instructor, rerun=rerun, quiet=quiet))

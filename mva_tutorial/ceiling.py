@@ -38,6 +38,7 @@ import torch
 from .experiments import Refiner, ground_truth_volumes
 from .metrics import iou
 from .models import occupancy_loss
+from .progress import progress_on
 from .splat import aggregate, lift
 from .symmetry import closure_size
 
@@ -194,7 +195,7 @@ def fit_refiner(inputs: torch.Tensor, occupancy: torch.Tensor, steps: int = 2000
     sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_schedule(steps))
     g = torch.Generator().manual_seed(seed)
     history = []
-    for step in tqdm(range(1, steps + 1), desc="refiner", disable=not progress):
+    for step in tqdm(range(1, steps + 1), desc="refiner", disable=not progress_on(progress)):
         idx = torch.randint(0, len(inputs), (batch_size,), generator=g)
         loss = occupancy_loss(refiner(inputs[idx]), occupancy[idx])
         opt.zero_grad(set_to_none=True)

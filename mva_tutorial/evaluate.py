@@ -47,6 +47,7 @@ from .methods import method_spec
 from .metrics import THRESHOLDS, iou, occupancy_probs, per_category, subset_indices
 from .paths import checkpoint_dir
 from .pretrained import check_device, load_checkpoint, train_command
+from .progress import add_quiet_argument
 from .run_config import TrainConfig, dataset_config, preset, preset_names
 from .run_records import run_records
 
@@ -171,6 +172,7 @@ def main(argv=None) -> int:
     p.add_argument("--order-per-category", type=int, default=2,
                    help="objects per category of the view-order test (0: skip)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    add_quiet_argument(p)
     args = p.parse_args(argv)
     try:
         views = [int(v) for v in args.views.split(",")]

@@ -18,14 +18,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from .paths import REPO_ROOT
+from .paths import notebook_dir
 
 BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
 BEGIN_HIDDEN, END_HIDDEN = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
 CODE_STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
 MARKDOWN_STUB = ("YOUR ANSWER HERE",)
-MASTER_DIR = REPO_ROOT / "notebooks"
-"""The folder of the master notebooks (the ones with the solutions)."""
+MASTER_DIR = notebook_dir()
+"""The folder of the master notebooks (the ones with the solutions): the checkout's
+``notebooks/``, or the wheel's bundled copy."""
 
 
 def nbgrader_meta(cell) -> dict:

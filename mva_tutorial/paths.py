@@ -1,5 +1,11 @@
 """Where things live: the repository, the git-ignored data cache, the shipped checkpoints.
 
+Two layouts, one set of functions. In the package's own checkout (``pip install -e .``) the
+master notebooks are ``notebooks/`` and the shipped checkpoints ``data_small/checkpoints``. In
+a wheel install the build has copied both into the package, under ``mva_tutorial/bundled/``
+(``setup.py``); :func:`is_checkout` tells them apart, and ``mva-tutorial notebooks --out DIR``
+copies the notebooks out to work in.
+
 Environment variables
 ---------------------
 ``MVA_TUTORIAL_CACHE``
@@ -18,10 +24,17 @@ from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 REPO_ROOT = PACKAGE_DIR.parent
+BUNDLE_DIR = PACKAGE_DIR / "bundled"  # a wheel's notebooks and checkpoints (setup.py)
+
+
+def is_checkout() -> bool:
+    """True when the package runs from its own source tree (a clone, an editable install),
+    False when it is installed from a wheel."""
+    return (REPO_ROOT / "pyproject.toml").exists() and (REPO_ROOT / "notebooks").is_dir()
 
 
 def data_small_dir() -> Path:
-    """The committed ``data_small/`` folder (manifests, golden samples, checkpoints)."""
+    """The checkout's committed ``data_small/`` folder (the shipped checkpoints)."""
     return REPO_ROOT / "data_small"
 
 
@@ -30,14 +43,25 @@ def cache_dir() -> Path:
     env = os.environ.get("MVA_TUTORIAL_CACHE")
     if env:
         return Path(env).expanduser().resolve()
-    if (REPO_ROOT / "pyproject.toml").exists():
+    if is_checkout():
         return data_small_dir() / "cache"
     return Path.home() / ".cache" / "mva_tutorial"
 
 
 def checkpoint_dir() -> Path:
-    """Where shipped checkpoints live: ``data_small/checkpoints``."""
-    return data_small_dir() / "checkpoints"
+    """Where the shipped checkpoints live: the checkout's ``data_small/checkpoints``, or the
+    wheel's copy of it (``mva_tutorial/bundled/checkpoints``)."""
+    if is_checkout():
+        return data_small_dir() / "checkpoints"
+    return BUNDLE_DIR / "checkpoints"
+
+
+def notebook_dir() -> Path:
+    """Where the master notebooks ``NN_*.ipynb`` live: the checkout's ``notebooks/``, or the
+    wheel's copy of it (``mva_tutorial/bundled/notebooks``)."""
+    if is_checkout():
+        return REPO_ROOT / "notebooks"
+    return BUNDLE_DIR / "notebooks"
 
 
 def quick_mode() -> bool:
@@ -53,7 +77,7 @@ def source_commit() -> str | None:
     that trained it."""
     import subprocess
 
-    if not (REPO_ROOT / "pyproject.toml").exists():  # installed, not a checkout
+    if not is_checkout():
         return None
     code = ["mva_tutorial", "benchmarks", "experiments", "pyproject.toml", "environment.txt"]
     try:

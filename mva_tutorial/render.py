@@ -296,3 +296,45 @@ def render_nocs_colour_pass(mesh: trimesh.Trimesh, cam2world, K, resolution: int
 def backend_name() -> str:
     """The OpenGL platform the renderer uses (``"egl"`` or ``"osmesa"``), or ``"none"``."""
     return _PLATFORM or "none"
+
+
+def as_model_views(renders: dict | list[dict], dtype: torch.dtype = torch.float32,
+                   device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+    """The output of :func:`render_views` as the tensors the models take.
+
+    ``renders`` is one ``render_views`` dict (one object: B = 1) or a list of them (B objects,
+    each with the same V and resolution). Returns ``rgb (B, V, 3, H, W)`` (``dtype``, in
+    ``[0, 1]``, white background), ``mask (B, V, 1, H, W)`` bool, ``K (B, 3, 3)`` and
+    ``cam2world (B, V, 4, 4)`` (``dtype``): numpy's channels-last images become torch's
+    channels-first, the cameras get the batch axis. ``mva_tutorial.load_pretrained(...)
+    .predict_occupancy(v["rgb"], v["mask"])`` then reads them.
+
+    >>> fake = {"rgb": np.ones((2, 8, 8, 3), np.float32), "mask": np.zeros((2, 8, 8), bool),
+    ...         "K": np.eye(3), "cam2world": np.tile(np.eye(4), (2, 1, 1))}
+    >>> {k: tuple(v.shape) for k, v in as_model_views(fake).items()}
+    {'rgb': (1, 2, 3, 8, 8), 'mask': (1, 2, 1, 8, 8), 'K': (1, 3, 3), 'cam2world': (1, 2, 4, 4)}
+    """
+    items = [renders] if isinstance(renders, dict) else list(renders)
+    if not items:
+        raise ValueError("as_model_views needs at least one render_views dict")
+    for n, r in enumerate(items):
+        missing = {"rgb", "mask", "K", "cam2world"} - set(r) if isinstance(r, dict) else None
+        if missing is None or missing:
+            raise ValueError(f"renders[{n}] must be a dict of render_views (rgb, mask, K, "
+                             f"cam2world); missing {sorted(missing or [])}")
+        rgb = np.asarray(r["rgb"])
+        if rgb.ndim != 4 or rgb.shape[-1] != 3 or np.asarray(r["mask"]).shape != rgb.shape[:3]:
+            raise ValueError(f"renders[{n}]: rgb must be (V, H, W, 3) and mask (V, H, W), got "
+                             f"{rgb.shape} and {np.asarray(r['mask']).shape}")
+    shapes = {np.asarray(r["rgb"]).shape for r in items}
+    if len(shapes) > 1:
+        raise ValueError(f"every object needs the same views and resolution, got {sorted(shapes)}")
+
+    def stack(key, fn):
+        return torch.stack([torch.as_tensor(fn(np.asarray(r[key]))) for r in items]).to(device)
+
+    return {"rgb": stack("rgb", lambda a: a.transpose(0, 3, 1, 2).copy()).to(dtype),
+            "mask": stack("mask", lambda a: a[:, None].astype(bool)),
+            "K": stack("K", lambda a: a.astype(np.float64)).to(dtype),
+            "cam2world": stack("cam2world", lambda a: a.reshape(-1, 4, 4).astype(np.float64)
+                               ).to(dtype)}

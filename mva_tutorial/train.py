@@ -53,6 +53,7 @@ from .fast import fast_step
 from .methods import METHODS
 from .metrics import choose_threshold
 from .pretrained import save_checkpoint
+from .progress import add_quiet_argument, progress_on
 from .run_config import (  # re-exported: train.TrainConfig, train.RUN_CONFIGS, ...
     PRETRAIN_STEPS,
     RUN_CONFIGS,
@@ -170,7 +171,7 @@ def run_steps(state: RunState, max_steps: int | None = None) -> RunState:
 
     stop = state.total if max_steps is None else min(state.total, state.step + max_steps)
     bar = tqdm(total=state.total, initial=state.step, desc=f"train {state.cfg.method}",
-               disable=state.rank != 0)
+               disable=state.rank != 0 or not progress_on())
     try:
         _steps_until(state, stop, bar)
     finally:  # an error is printed on a line of its own
@@ -310,6 +311,7 @@ def main(argv=None) -> int:
                    help="keep the last state of each stage (default: its best validated one, "
                         "mva_tutorial.selection)")
     p.add_argument("--dump-params", action="store_true", help=argparse.SUPPRESS)
+    add_quiet_argument(p)
     args = p.parse_args(argv)
     try:
         return _main(args)

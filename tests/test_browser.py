@@ -13,9 +13,10 @@ install``: the browser is Debian's ``/usr/bin/chromium``, ``apt-get install chro
 them the test skips, unless ``MVA_REQUIRE_BROWSER=1`` (set by ``.ci/run``), where it fails.
 Select it alone with ``pytest -m browser``. Screenshots go to the git-ignored ``screenshots/``.
 
-The last test opens the static site of ``python -m mva_tutorial book`` (notebook 01, built once by
-``tests/test_book.py``'s session fixture) from disk, without a server, and checks that the index
-and the notebook's page each show an embedded figure.
+The last test opens the static site of ``mva-tutorial book`` (notebook 01, built once by
+``tests/test_book.py``'s session fixture) from disk, offline, without a server, and checks that
+the index and the notebook's page show an embedded figure and typeset formulas, that the
+navigation links resolve and that no solution text is on the page.
 
 Nothing is written into the repository except ``screenshots/``: autosave is off, nothing is
 saved, checkpoints go to a temporary folder, and the test checks that the notebook file is
@@ -422,33 +423,66 @@ _JS_IMG_SHOWN = """(sel) => {
 }"""
 
 
-def test_book_site_shows_its_figures_in_chromium(request):
-    """Chromium opens the site's index from disk, follows the link to notebook 01's page, and
-    both show an embedded figure. Screenshots: ``screenshots/book_*.png``; with
-    ``MVA_UPDATE_DOCS_SCREENSHOTS=1`` the page's also goes to ``docs/browser_book.png``.
+# MathJax has typeset the page: its queue is empty and its own markup is in the DOM (the
+# number of typeset formulas), or null while it works.
+_JS_MATH_TYPESET = """() => {
+  const hub = window.MathJax && window.MathJax.Hub;
+  if (!hub || !hub.queue || hub.queue.pending > 0 || hub.queue.running > 0) return null;
+  const n = document.querySelectorAll('.MathJax, .MathJax_Display, .MathJax_CHTML').length;
+  return n > 0 ? n : null;
+}"""
+
+# The hrefs of the page's navigation bars.
+_JS_NAV_HREFS = ("() => [...document.querySelectorAll('nav.mva-nav a')]"
+                 ".map(a => a.getAttribute('href'))")
+
+
+def test_book_site_reads_offline_in_chromium(request):
+    """Chromium, offline, opens the site's index from disk: the pipeline figure shows and its
+    formulas are typeset by the site's own MathJax; it follows the link to notebook 01's page,
+    where a figure shows, the formulas are typeset, every navigation link names a page of the
+    site, and no solution text is on the page; the index link leads back. Screenshots:
+    ``screenshots/book_*.png``; with ``MVA_UPDATE_DOCS_SCREENSHOTS=1`` the page's also goes to
+    ``docs/browser_book.png``.
 
     It uses the module's Chromium (``browser``: one playwright per process), whose fixture also
     starts the JupyterLab server of the tests above; the site itself needs no server."""
     ctx = request.getfixturevalue("browser")
     site = request.getfixturevalue("book_site")
     SCREENSHOTS.mkdir(exist_ok=True)
+    ctx.set_offline(True)
     page = ctx.new_page()
     try:
         page.goto((site / "index.html").as_uri())
         p = _Page(page, "book_index")
         shown = p.until(_JS_IMG_SHOWN, 30, "the index's pipeline figure", arg="img#pipeline")
         assert shown["natural"] > 100, shown
+        assert p.until(_JS_MATH_TYPESET, 60, "MathJax typesetting the index") >= 1
         page.screenshot(path=str(SCREENSHOTS / "book_index.png"))
 
-        page.locator(f'a[href="{BOOK_NOTEBOOK}.html"]').click()
+        page.locator(f'a[href="{BOOK_NOTEBOOK}.html"]').first.click()
         page.wait_for_load_state("load")
         assert page.url.endswith(f"{BOOK_NOTEBOOK}.html"), page.url
         p = _Page(page, "book_page")
         shown = p.until(_JS_IMG_SHOWN, 30, "an embedded figure on notebook 01's page",
                         arg=".jp-OutputArea-output img")
         assert shown["natural"] > 100, shown
+        typeset = p.until(_JS_MATH_TYPESET, 90, "MathJax typesetting notebook 01's page")
+        assert typeset >= 10, typeset
+        title = page.evaluate("() => document.querySelector('h1').innerText")
+        assert "$" not in title, title  # "losses L_c and L_s", typeset, not "$L_c$"
+        hrefs = page.evaluate(_JS_NAV_HREFS)
+        assert "index.html" in hrefs, hrefs
+        assert all((site / h).is_file() for h in hrefs), hrefs
+        text = page.evaluate("() => document.body.innerText")
+        for word in ("BEGIN SOLUTION", "BEGIN HIDDEN TESTS", "Rubric"):
+            assert word not in text, word
         page.screenshot(path=str(SCREENSHOTS / "book_page.png"))
         if os.environ.get("MVA_UPDATE_DOCS_SCREENSHOTS", "0") not in ("", "0"):
             page.screenshot(path=str(REPO / "docs" / "browser_book.png"))
+        page.locator('nav.mva-nav-top a[rel="index"]').click()
+        page.wait_for_load_state("load")
+        assert page.url.endswith("index.html"), page.url
     finally:
         page.close()
+        ctx.set_offline(False)

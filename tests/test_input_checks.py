@@ -1,6 +1,7 @@
-"""Inputs that once gave a silent, wrong answer now give one clear error each: another image
+"""Inputs that would give a silent, wrong answer give one clear error each: another image
 size than the model's, intrinsics of another image size, integer or negative probabilities,
-an empty batch, negative splat weights, repeated types and bare-string type lists."""
+an empty batch, negative splat weights, repeated types and bare-string type lists, and query
+cameras of a shape ``synthesize`` does not take."""
 
 import pytest
 import torch
@@ -50,6 +51,20 @@ def test_synthesize_refuses_intrinsics_of_another_image_size(tiny_models, method
             model.synthesize(rgb, mask, K, c2w)
     K = torch.tensor(C.intrinsics(32), dtype=torch.float32)[None]
     assert model.synthesize(rgb, mask, K, c2w).shape == (1, 2, 3, 32, 32)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_synthesize_takes_one_camera_per_object_and_refuses_other_shapes(tiny_models, method):
+    model = tiny_models[method]
+    rgb, mask = _views(32)
+    c2w = torch.tensor(C.sample_cameras(2, 0), dtype=torch.float32)[None]  # (1, 2, 4, 4)
+    K = torch.tensor(C.intrinsics(32), dtype=torch.float32)[None]
+    one = model.synthesize(rgb, mask, K, c2w[:, 0])  # (1, 4, 4): no view axis, as documented
+    assert one.shape == (1, 3, 32, 32)
+    assert torch.allclose(one, model.synthesize(rgb, mask, K, c2w)[:, 0], atol=1e-5)
+    for bad in (c2w[0, 0], c2w[..., :3, :], c2w[None]):
+        with pytest.raises(ValueError, match=r"cam2world must be \(B, V, 4, 4\) or \(B, 4, 4\)"):
+            model.synthesize(rgb, mask, K, bad)
 
 
 def _loss_inputs(b=1, g=2, h=4, w=4):

@@ -79,3 +79,38 @@ def test_the_workers_start_with_the_huge_page_tunable(monkeypatch):
     assert seen == [("start", HUGE_PAGES_TUNABLE), ("submit", HUGE_PAGES_TUNABLE),
                     ("submit", HUGE_PAGES_TUNABLE), ("shutdown", HUGE_PAGES_TUNABLE)]
     assert "GLIBC_TUNABLES" not in os.environ
+
+
+def test_the_worker_pool_shows_one_bar_over_objects(monkeypatch, capsys):
+    """The workers report each finished batch; the parent's one bar counts every object of
+    every method and view count, and ``--quiet`` (TQDM_DISABLE) turns it off."""
+    import tqdm.auto
+
+    from mva_tutorial.methods import build_model
+
+    bars = []
+
+    class Recorded(tqdm.auto.tqdm):
+        def __init__(self, *args, **kw):
+            super().__init__(*args, **kw)
+            self.shown = not self.disable
+            bars.append(self)
+
+        def close(self):
+            self.final = self.n if not hasattr(self, "final") else self.final
+            super().close()
+
+    monkeypatch.setattr(tqdm.auto, "tqdm", Recorded)
+    torch.manual_seed(0)
+    models = {"ours": build_model("ours", "tiny").eval()}
+    monkeypatch.delenv("TQDM_DISABLE", raising=False)
+    evaluate_methods_parallel(models, ("test", 5, 5, "tiny"), (1, 2), range(4), batch_size=2,
+                              workers=2, verbose=True, image_metrics=False)
+    assert [(b.desc, b.final, b.total, b.shown) for b in bars] == [
+        ("evaluate 1 methods x 2 view counts", 8, 8, True)]
+    assert "evaluate 1 methods x 2 view counts" in capsys.readouterr().err
+    monkeypatch.setenv("TQDM_DISABLE", "1")
+    evaluate_methods_parallel(models, ("test", 5, 5, "tiny"), (1, 2), range(4), batch_size=2,
+                              workers=2, verbose=True, image_metrics=False)
+    assert len(bars) == 2 and not bars[-1].shown
+    assert "evaluate 1 methods" not in capsys.readouterr().err

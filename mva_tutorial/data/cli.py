@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..progress import add_quiet_argument
 from ..run_config import dataset_config, preset_names
 from .config import CONFIGS
 from .manifest import SPLITS
@@ -28,6 +29,7 @@ def main(argv=None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("build", help="build, verify and repair a procedural dataset")
+    add_quiet_argument(b)
     b.add_argument("--config", default="small", choices=sorted({*CONFIGS, *preset_names()}),
                    help="the dataset, by its name or a training preset's (default: small)")
     b.add_argument("--out", default=None, help="output folder (default: the cache)")

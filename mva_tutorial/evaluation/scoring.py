@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
 
 from ..fast import reuse_frustum
 from ..metrics import batches, iou
+from ..progress import progress_on
 
 __all__ = ["DEFAULT_VIEWS", "batch_metrics", "check_compatible", "evaluate_methods",
            "evaluate_model", "format_means"]
@@ -96,8 +97,12 @@ def format_means(name: str, k: int, res: dict, image_metrics: bool) -> str:
 @torch.no_grad()
 def evaluate_methods(models: dict, dataset, views: Sequence[int] = DEFAULT_VIEWS,
                      indices=None, device="cpu", batch_size: int = 4,
-                     image_metrics: bool = True, verbose: bool = True) -> dict:
+                     image_metrics: bool = True, verbose: bool = True,
+                     on_batch: Callable[[int], None] | None = None) -> dict:
     """Evaluate every model on the same objects with the first ``k`` input views, k in ``views``.
+
+    ``on_batch(n)``, when given, is called after each batch with its number of objects (the
+    worker processes report their progress to the parent's bar through it).
 
     ``dataset`` must hold at least ``max(views)`` input views per item (views ``"first"``), so
     that ``k`` views are views 0..k-1, exactly ``MVADataset(n_views=k)``. Batches are built once
@@ -115,11 +120,11 @@ def evaluate_methods(models: dict, dataset, views: Sequence[int] = DEFAULT_VIEWS
     if not prepared:
         raise ValueError("no objects to evaluate (empty split or subset)")
     with reuse_frustum(), torch.inference_mode():  # every batch's cameras: corners once
-        return _evaluate_batches(models, prepared, views, image_metrics, verbose)
+        return _evaluate_batches(models, prepared, views, image_metrics, verbose, on_batch)
 
 
 def _evaluate_batches(models: dict, batches: list, views: list[int], image_metrics: bool,
-                      verbose: bool) -> dict:
+                      verbose: bool, on_batch: Callable[[int], None] | None = None) -> dict:
     """The loop of :func:`evaluate_methods` over prepared ``batches``."""
     from tqdm.auto import tqdm
 
@@ -130,14 +135,17 @@ def _evaluate_batches(models: dict, batches: list, views: list[int], image_metri
         t0 = time.time()
         results[name] = {}
         bar = tqdm(total=len(views) * len(batches), desc=f"evaluate {name}", unit="batch",
-                   leave=False, disable=not verbose)
+                   leave=False, disable=not progress_on(verbose))
         for k in views:
             res = defaultdict(list)
             bar.set_postfix(views=k)
             for batch in batches:
-                for key, v in batch_metrics(model, batch, image_metrics, k).items():
+                metrics = batch_metrics(model, batch, image_metrics, k)
+                for key, v in metrics.items():
                     res[key] += v
                 bar.update()
+                if on_batch is not None:
+                    on_batch(len(metrics["iou"]))
             results[name][k] = dict(res)
             if verbose:
                 bar.write(format_means(name, k, res, image_metrics))

@@ -24,6 +24,7 @@ import torch
 
 from ..allocator import large_pages_for_children
 from ..data import MVADataset
+from ..progress import progress_on
 from .scoring import evaluate_methods, format_means
 
 __all__ = ["evaluate_methods_parallel", "split_batches"]
@@ -49,13 +50,45 @@ def split_batches(indices: Sequence[int], batch_size: int, parts: int) -> list[l
     return [o for o in out if o]
 
 
+_PROGRESS = None  # in a worker: the queue its finished objects are reported on
+
+
+def _init_worker(queue) -> None:
+    global _PROGRESS
+    _PROGRESS = queue
+
+
 def _evaluate_part(models: dict, dataset_args: tuple, views, indices, device, batch_size,
                    image_metrics) -> dict:
     torch.set_num_threads(1)
     split, n_views, n_novel, config = dataset_args
     dataset = MVADataset(split, n_views=n_views, n_novel=n_novel, config=config, build=False)
+    report = _PROGRESS.put if _PROGRESS is not None else None
     return evaluate_methods(models, dataset, views, indices, device, batch_size, image_metrics,
-                            verbose=False)
+                            verbose=False, on_batch=report)
+
+
+def _gather(futures, queue, bar) -> list:
+    """The futures' results in order, advancing ``bar`` by the objects the workers report."""
+    import queue as queue_mod
+    from concurrent.futures import FIRST_EXCEPTION, wait
+
+    pending = set(futures)
+    while pending:
+        _, pending = wait(pending, timeout=0.5, return_when=FIRST_EXCEPTION)
+        if any(f.done() and f.exception() is not None for f in futures):
+            break
+        _drain(queue, bar, queue_mod.Empty)
+    _drain(queue, bar, queue_mod.Empty)
+    return [f.result() for f in futures]  # the first error, raised here
+
+
+def _drain(queue, bar, empty) -> None:
+    while True:
+        try:
+            bar.update(queue.get_nowait())
+        except empty:
+            return
 
 
 def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence[int],
@@ -73,14 +106,25 @@ def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence
     Returns the same ``{method: {k: {metric: per-object list}}}``, objects in ``indices``
     order.
     """
+    from tqdm.auto import tqdm
+
     views = sorted({int(k) for k in views})
     parts = split_batches(indices, batch_size, workers)
     t0 = time.time()
     ctx = multiprocessing.get_context("spawn")
-    with large_pages_for_children(), ProcessPoolExecutor(len(parts), mp_context=ctx) as pool:
-        futures = [pool.submit(_evaluate_part, models, tuple(dataset_args), views, p, device,
-                               batch_size, image_metrics) for p in parts]
-        pieces = [f.result() for f in futures]
+    queue = ctx.Queue()
+    bar = tqdm(total=len(models) * len(views) * len(indices), unit="object",
+               desc=f"evaluate {len(models)} methods x {len(views)} view counts", leave=False,
+               disable=not progress_on(verbose))
+    try:
+        with large_pages_for_children(), ProcessPoolExecutor(
+                len(parts), mp_context=ctx, initializer=_init_worker,
+                initargs=(queue,)) as pool:
+            futures = [pool.submit(_evaluate_part, models, tuple(dataset_args), views, p,
+                                   device, batch_size, image_metrics) for p in parts]
+            pieces = _gather(futures, queue, bar)
+    finally:
+        bar.close()
     results: dict = {}
     for name in models:
         results[name] = {}

@@ -224,7 +224,33 @@ class VolumeModel(nn.Module):
     @torch.no_grad()
     def predict_occupancy(self, rgb: torch.Tensor, mask: torch.Tensor,
                           view_mask: torch.Tensor | None = None) -> torch.Tensor:
-        """Occupancy probabilities ``(B, R, R, R)`` (indexed x, y, z) from ``(B, K, ...)`` views."""
+        """Occupancy probabilities of each object, from a few of its views with no poses.
+
+        Args:
+            rgb: ``(B, K, 3, H, W)`` float (the model's dtype and device) in ``[0, 1]``: 8-bit
+                images divided by 255, no mean/std normalisation; H = W = the model's
+                ``config.image_size`` (64 for the shipped checkpoints). The background may
+                hold anything (the renders' is white): the mask removes it.
+            mask: ``(B, K, 1, H, W)`` bool, or float in ``[0, 1]``; 1 (True) on the object.
+                Each object needs a foreground pixel in at least one real view.
+            view_mask: ``(B, K)`` bool or float, 1 for a real view, 0 for padding (objects
+                with fewer views in one batch); None: every view is real.
+
+        Returns:
+            ``(B, R, R, R)`` float in ``[0, 1]`` (R = ``config.resolution``, 32 shipped),
+            indexed ``[b, i, j, k]`` = (x, y, z) of the canonical frame, inside the cube
+            ``[-0.5, 0.5]^3``; :meth:`predict_voxels` binarises it at the threshold chosen on
+            the validation split.
+
+        Convention:
+            Cell ``(i, j, k)`` has its centre at ``-0.5 + (i + 0.5) / R`` (the same for y and
+            z; :mod:`mva_tutorial.grid`). The canonical frame is the object's own (z up, the
+            one the renders' NOCS use), so no camera pose is needed or returned.
+
+        Wrong shapes, an 8-bit ``rgb``, values outside ``[0, 1]``, a mask with no object or
+        another image size raise an error that says what to pass
+        (:func:`mva_tutorial.render.as_model_views` turns renders into these tensors).
+        """
         return torch.sigmoid(self(rgb, mask, view_mask)["occupancy_logits"][:, 0])
 
     @torch.no_grad()
@@ -236,10 +262,27 @@ class VolumeModel(nn.Module):
     @torch.no_grad()
     def synthesize(self, rgb: torch.Tensor, mask: torch.Tensor, K: torch.Tensor,
                    cam2world: torch.Tensor, view_mask: torch.Tensor | None = None) -> torch.Tensor:
-        """Novel views ``(B, V, 3, H, W)`` of the objects seen in ``rgb``, for query cameras
-        ``K (B, V, 3, 3)`` or ``(B, 3, 3)`` and ``cam2world (B, V, 4, 4)``.
+        """Novel views of the objects seen in ``rgb``, from query cameras.
 
-        ``K`` must be given at the model's ``image_size`` (:func:`check_view_intrinsics`)."""
+        Args:
+            rgb, mask, view_mask: the input views, as :meth:`predict_occupancy` takes them.
+            K: the query cameras' intrinsics, ``(B, V, 3, 3)`` or ``(B, 3, 3)`` (one for all
+                V views), in pixels of an ``image_size`` x ``image_size`` image
+                (:func:`check_view_intrinsics`; :func:`mva_tutorial.camera.intrinsics`).
+            cam2world: ``(B, V, 4, 4)`` camera-to-world matrices in the canonical frame
+                (OpenGL: the camera looks down its -z, y up), or ``(B, 4, 4)`` for one view
+                per object.
+
+        Returns:
+            ``(B, V, 3, H, W)`` float RGB in ``[0, 1]`` with H = W = ``image_size``; with a
+            ``(B, 4, 4)`` ``cam2world`` there is no V axis: ``(B, 3, H, W)``. The background
+            the renderer learned is the renders' white.
+        """
         if isinstance(K, torch.Tensor) and K.dim() >= 2 and K.shape[-2:] == (3, 3):
             check_view_intrinsics(K, self.config.image_size)
+        if not isinstance(cam2world, torch.Tensor) or cam2world.dim() not in (3, 4) or \
+                tuple(cam2world.shape[-2:]) != (4, 4):
+            shape = tuple(cam2world.shape) if isinstance(cam2world, torch.Tensor) else \
+                type(cam2world).__name__
+            raise ValueError(f"cam2world must be (B, V, 4, 4) or (B, 4, 4), got {shape}")
         return self.render(self(rgb, mask, view_mask)["volume"], K, cam2world)
