@@ -177,6 +177,7 @@ def build(out: str | Path, notebooks: str | None = None, timeout: int = 1800,
 
     from . import book_pages
 
+    t0 = time.monotonic()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = select_notebooks(notebooks, source)
@@ -197,7 +198,8 @@ def build(out: str | Path, notebooks: str | None = None, timeout: int = 1800,
         atomic_write_text(out / page.href, book_pages.page_html(nb, page.title, entries, i))
     atomic_write_text(out / "index.html", book_pages.index_html(pages, instructor))
     kind = "instructor" if instructor else "public"
-    print(f"wrote {out / 'index.html'} ({len(pages)} notebooks, the {kind} build)")
+    print(f"wrote {out / 'index.html'} ({len(pages)} notebooks, the {kind} build) in "
+          f"{time.monotonic() - t0:.1f} s")
     return pages
 
 

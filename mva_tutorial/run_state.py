@@ -33,6 +33,7 @@ from .methods import (
     training_loss,
     warmup_loss,
 )
+from .mixed_precision import grad_scaler, resolve_precision
 from .paths import source_commit
 from .pretrained import (
     check_out_folder,
@@ -140,6 +141,7 @@ class RunState:
     selected_step: int | None = None  # the step of the last state the selection restored
     shuffle_gen: torch.Generator | None = None  # the batch order of both stages
     replaces: dict | None = None  # an --overwrite run: the files it takes the place of
+    scaler: torch.amp.GradScaler | None = None  # --precision fp16's loss scaling
 
     def seconds(self) -> float:
         """The run's wall time so far, over all its pieces (a resumed run counts the earlier
@@ -224,6 +226,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     if world > 1:
         dist.init_process_group("nccl" if device == "cuda" else "gloo")
     dev = torch.device(f"cuda:{local_rank}" if device == "cuda" else "cpu")
+    cfg = dataclasses.replace(cfg, precision=resolve_precision(cfg.precision, dev))
     if device == "cpu" and world == 1 and not os.environ.get("OMP_NUM_THREADS"):
         torch.set_num_threads(min(2, os.cpu_count() or 1))  # OMP_NUM_THREADS, when set, wins
     torch.manual_seed(cfg.seed + rank)
@@ -257,6 +260,9 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     states = {"optimizer": opt, "scheduler": sched}
     if warm is not None:
         states.update(warm_optimizer=warm_opt, warm_scheduler=warm_sched)
+    scaler = grad_scaler(cfg.precision, dev)  # fp16 only: its loss scale is resumed too
+    if scaler is not None:
+        states["grad_scaler"] = scaler
     seconds_before, extra = 0.0, {}
     if resume and last.exists():
         extra = resume_extra(last)
@@ -301,7 +307,8 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         # the fast path's thread count that measures fastest, one tuner per stage on the CPU
         tuners={w: ThreadTuner() if dev.type == "cpu" else None for w in (True, False)},
         best=best, seconds_before=seconds_before, t0=t0, stage_t0=t0, stage_step0=step,
-        shuffle_gen=gen, replaces=run_files(out, cfg.method) if overwrite else None)
+        shuffle_gen=gen, replaces=run_files(out, cfg.method) if overwrite else None,
+        scaler=scaler)
     if "rng" in extra:  # exactly where the killed run stopped
         set_rng_state(extra["rng"], {"views": state.view_rng})
         gen.set_state(extra["shuffle"])

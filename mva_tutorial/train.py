@@ -52,6 +52,7 @@ from . import data
 from .fast import fast_step
 from .methods import METHODS
 from .metrics import choose_threshold
+from .mixed_precision import PRECISIONS, autocast, backward_and_step
 from .pretrained import save_checkpoint
 from .progress import add_quiet_argument, progress_on
 from .run_config import (  # re-exported: train.TrainConfig, train.RUN_CONFIGS, ...
@@ -90,15 +91,14 @@ def _train_step(state: RunState, warming: bool) -> tuple[torch.Tensor, dict]:
         batch = to_device(first_views(next(state.joint_batches), k), state.dev)
         o, sc = state.opt, state.sched
     with fast_step(batch, state.tuners[warming]) if cfg.fast else contextlib.nullcontext():
-        terms = state.stages(batch, warmup=warming)
-        loss = sum(cfg.weights[name] * v for name, v in terms.items())
+        with autocast(cfg.precision, state.dev):  # fp32: nothing (mva_tutorial.mixed_precision)
+            terms = state.stages(batch, warmup=warming)
+            loss = sum(cfg.weights[name] * v.float() for name, v in terms.items())
         if not torch.isfinite(loss):
             raise FloatingPointError(f"non-finite loss at step {state.step}: "
                                      f"{ {n: float(v) for n, v in terms.items()} }")
         o.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(state.model.parameters(), 5.0)
-        o.step()
+        backward_and_step(loss, o, state.model.parameters(), state.scaler, max_norm=5.0)
     sc.step()
     return loss, terms
 
@@ -299,6 +299,10 @@ def main(argv=None) -> int:
                         "before the types compete: the type schedule (default: the preset's, "
                         "0.3 for reduced, run_config.UNIFORM_TYPES; 0 for tiny); 0 is the plain "
                         "warm-up")
+    p.add_argument("--precision", default="fp32", choices=list(PRECISIONS),
+                   help="fp32 (default, the shipped recipe), bf16 autocast, fp16 autocast with a "
+                        "gradient scaler (CUDA), or auto: bf16 where the GPU has it, else fp16; "
+                        "fp32 on the CPU (mva_tutorial.mixed_precision)")
     p.add_argument("--no-detach", action="store_true",
                    help="let the task losses reach the coordinates and probabilities")
     p.add_argument("--types", default=None,
@@ -328,6 +332,7 @@ def _main(args) -> int:
     cfg = TrainConfig.from_preset(
         preset(args.config), method=args.method, seed=args.seed,
         detach_coords=not args.no_detach, fast=not args.no_fast, select=not args.no_select,
+        precision=args.precision,
         types=None if args.types is None else tuple(args.types.split(",")), **overrides)
     train(cfg, args.out, args.device, args.resume, args.dump_params, args.overwrite)
     return 0
