@@ -76,7 +76,7 @@ __all__ = ["PRETRAIN_STEPS", "RUN_CONFIGS", "RunState", "TrainConfig", "check_tr
 _cosine, _batches, _first_views = cosine_schedule, endless_batches, first_views
 
 
-def _train_step(state: RunState, warming: bool) -> tuple[torch.Tensor, dict]:
+def train_step(state: RunState, warming: bool) -> tuple[torch.Tensor, dict]:
     """One optimiser step of the warm-up (``warming``) or the joint stage; returns the loss
     and its terms. The fast path (``cfg.fast``): the batch checked once, the forward without
     value checks and, on the CPU, the stage's tuned thread count (:mod:`mva_tutorial.fast`)."""
@@ -185,7 +185,7 @@ def _steps_until(state: RunState, stop: int, bar) -> None:
         warming = state.step < state.n_warm
         if not warming and state.step == state.n_warm and state.step > state.stage_step0:
             state.stage_t0, state.stage_step0 = time.time(), state.step  # the warm-up ended
-        loss, terms = _train_step(state, warming)
+        loss, terms = train_step(state, warming)
         state.step += 1
         bar.update(1)
         if state.step % 10 == 0 or state.step == state.total:
@@ -314,6 +314,10 @@ def main(argv=None) -> int:
     p.add_argument("--no-select", action="store_true",
                    help="keep the last state of each stage (default: its best validated one, "
                         "mva_tutorial.selection)")
+    p.add_argument("--plan", action="store_true",
+                   help="print what the run needs (parameters, memory of a sample and of a "
+                        "batch, steps per epoch, measured seconds a step) and train nothing "
+                        "(mva_tutorial.plan)")
     p.add_argument("--dump-params", action="store_true", help=argparse.SUPPRESS)
     add_quiet_argument(p)
     args = p.parse_args(argv)
@@ -334,6 +338,11 @@ def _main(args) -> int:
         detach_coords=not args.no_detach, fast=not args.no_fast, select=not args.no_select,
         precision=args.precision,
         types=None if args.types is None else tuple(args.types.split(",")), **overrides)
+    if args.plan:
+        from .plan import format_plan, plan_run
+
+        print(format_plan(plan_run(cfg, args.device)))
+        return 0
     train(cfg, args.out, args.device, args.resume, args.dump_params, args.overwrite)
     return 0
 

@@ -91,9 +91,19 @@ def test_the_help_lists_every_subcommand():
 @pytest.fixture(scope="module")
 def wheel_venv(tmp_path_factory):
     """A fresh venv with the wheel of this checkout installed: ``(python, bin folder)``."""
+    import shutil
+
     tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"  # a copy of what the build reads: its build/ folder lands there
+    src.mkdir()
+    for name in ("pyproject.toml", "setup.py", "README.md", "LICENSE"):
+        shutil.copy2(REPO / name, src / name)
+    ignore = shutil.ignore_patterns("__pycache__", "*.running.jsonl", "*_last.pt", "*_best.pt",
+                                    "*.overwrite*", "params_rank*")
+    for name in ("mva_tutorial", "notebooks", "data_small/checkpoints"):
+        shutil.copytree(REPO / name, src / name, ignore=ignore)
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
-                            "--no-build-isolation", "-q", "-w", str(tmp / "dist"), str(REPO)],
+                            "--no-build-isolation", "-q", "-w", str(tmp / "dist"), str(src)],
                            capture_output=True, text=True, timeout=600, cwd=tmp)
     assert build.returncode == 0, build.stderr[-3000:]
     wheels = list((tmp / "dist").glob("mva_tutorial-*.whl"))
