@@ -98,15 +98,20 @@ def selfcheck(verbose: bool = True) -> dict:
 
 
 def reproduce(out: str = "results", train: bool = False, config: str = "reduced",
-              checkpoints: str | None = None) -> int:
+              checkpoints: str | None = None, data: str = "procedural") -> int:
     """The main job: build the preset's dataset if missing, self-check, evaluate the
     checkpoints in ``checkpoints`` (default: the shipped ones), write ``out``; ``train``
     retrains them at the preset ``config`` first. Returns the exit status."""
     import tempfile
 
-    from . import data
     from ._validate import atomic_write_text
+    from .data import load_manifest
+    from .data.sources import parse_data, prepare_data
 
+    source = parse_data(data)  # ValueError for a malformed --data
+    if train and source.kind != "procedural":
+        raise ValueError("--train with --data shapenet: train each method with mva-tutorial "
+                         "train --data ..., then reproduce --checkpoints DIR --data ...")
     run = preset(config)  # ValueError naming the presets
     if checkpoints is None and run.name != "reduced" and train:
         raise ValueError(f"--train --config {config} needs --checkpoints DIR: the shipped "
@@ -119,8 +124,8 @@ def reproduce(out: str = "results", train: bool = False, config: str = "reduced"
     except OSError as e:
         raise OSError(f"cannot write the results to --out {out} ({e.strerror or e})") from e
     print("[1/3] dataset")
-    root = data.ensure_dataset(dataset_config(run).name)
-    manifest = data.load_manifest(root)
+    root = prepare_data(source, dataset_config(run).name)
+    manifest = load_manifest(root)
     print(f"  {len(manifest['objects'])} objects in {root}")
     print("[2/3] self-check")
     checks = selfcheck()
@@ -128,7 +133,8 @@ def reproduce(out: str = "results", train: bool = False, config: str = "reduced"
     from . import evaluate
 
     evaluated = evaluate.reproduce_tables(out_dir, train=train, config=run.name,
-                                          train_config=run.name, checkpoints=checkpoints)
+                                          train_config=run.name, checkpoints=checkpoints,
+                                          data=str(source))
     summary = {"version": __version__, "dataset": root.name, "objects": len(manifest["objects"]),
                "selfcheck": checks, "evaluated": evaluated,
                "seconds": round(time.time() - t0, 1)}
@@ -171,6 +177,9 @@ def main(argv=None) -> int:
     r.add_argument("--checkpoints", default=None,
                    help="the checkpoints to evaluate (and --train into); default: "
                         "data_small/checkpoints")
+    r.add_argument("--data", default="procedural",
+                   help="procedural (default) or shapenet:PATH[:SYNSETS] "
+                        "(mva_tutorial.data.sources)")
     for name, (_, line) in DELEGATED.items():
         sub.add_parser(name, help=line, add_help=False)
     b = sub.add_parser("book", help="the notebooks as a static site that reads offline")
@@ -195,7 +204,7 @@ def main(argv=None) -> int:
         print("self-check passed")
         return 0
     try:
-        return reproduce(args.out, args.train, args.config, args.checkpoints)
+        return reproduce(args.out, args.train, args.config, args.checkpoints, args.data)
     except (ValueError, OSError) as e:  # a user's error: one line, no traceback
         print(f"mva_tutorial reproduce: error: {e}", file=sys.stderr)
         return 2

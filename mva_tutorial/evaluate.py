@@ -34,6 +34,8 @@ from pathlib import Path
 
 import torch
 
+# the metrics notebooks 05, 06 and 08 use from here (they live in metrics):
+from .data.sources import parse_data, prepare_data
 from .evaluation import (  # re-exported: evaluate.evaluate_methods, ... stay valid
     DEFAULT_VIEWS,
     evaluate_methods,
@@ -42,8 +44,6 @@ from .evaluation import (  # re-exported: evaluate.evaluate_methods, ... stay va
     write_results,
 )
 from .methods import method_spec
-
-# the metrics notebooks 05, 06 and 08 use from here (they live in metrics):
 from .metrics import THRESHOLDS, iou, occupancy_probs, per_category, subset_indices
 from .paths import checkpoint_dir
 from .pretrained import check_device, load_checkpoint, train_command
@@ -104,7 +104,7 @@ def reproduce_tables(out_dir="results", train: bool = False,
                      device: str = "cpu", per_category: int | None = None,
                      order_per_category: int = 2, n_orders: int = 3,
                      train_config: str = "reduced", threads: int | None = 1,
-                     verbose: bool = True, workers: int = 2) -> dict:
+                     verbose: bool = True, workers: int = 2, data: str = "procedural") -> dict:
     """The evaluation of ``python -m mva_tutorial reproduce``: every method with a checkpoint in
     ``checkpoints`` on ``split`` with each number of views, written to ``out_dir``.
 
@@ -124,6 +124,8 @@ def reproduce_tables(out_dir="results", train: bool = False,
         workers: processes that share the objects on the CPU (one thread each; 1: in this
             process), :mod:`mva_tutorial.evaluation.workers`. Two by default: both cores, with the
             same per-object numbers as one process.
+        data: ``procedural`` (default) or ``shapenet:PATH[:SYNSETS]``
+            (:mod:`mva_tutorial.data.sources`): the objects evaluated, at ``config``'s size.
 
     Returns the JSON-serialisable summary of
     :meth:`~mva_tutorial.evaluation.results.EvaluationResults.summary`: ``evaluated``,
@@ -138,13 +140,15 @@ def reproduce_tables(out_dir="results", train: bool = False,
     if train:
         _train_all(methods, folder, train_config, device)
     models, missing = load_models(methods, folder, device, verbose)
+    root = None if parse_data(data).kind == "procedural" else prepare_data(data, dataset)
     before = torch.get_num_threads()
     if threads is not None:
         torch.set_num_threads(threads)
     try:
         results = evaluate_split(models, methods, views, split, dataset, device, per_category,
                                  limit, order_per_category, n_orders,
-                                 workers=workers if device == "cpu" else 1, verbose=verbose)
+                                 workers=workers if device == "cpu" else 1, verbose=verbose,
+                                 root=root)
     finally:
         torch.set_num_threads(before)
     results.missing, results.checkpoints = list(missing), folder
@@ -165,6 +169,9 @@ def main(argv=None) -> int:
     p.add_argument("--config", default="reduced", choices=preset_names(),
                    help="the preset whose dataset is evaluated: reduced (default; its alias "
                         "small) or tiny, as in python -m mva_tutorial.train --config")
+    p.add_argument("--data", default="procedural",
+                   help="the objects: procedural (default) or shapenet:PATH[:SYNSETS] "
+                        "(mva_tutorial.data.sources), at --config's image size and grid")
     p.add_argument("--limit", type=int, default=None, help="at most this many objects")
     p.add_argument("--per-category", type=int, default=None,
                    help="only the first N objects of each category")
@@ -205,6 +212,7 @@ def _main(args, views: list[int], methods: list[str]) -> int:
         method_spec(m)  # ValueError naming the known methods, before anything runs
     check_device(args.device)
     dataset_config(args.config)  # an unknown config, before --out is made
+    parse_data(args.data)  # a malformed --data, too
     folder = Path(args.checkpoints) if args.checkpoints is not None else checkpoint_dir()
     if not any((folder / f"{m}.pt").exists() for m in methods):
         print(f"mva_tutorial.evaluate: error: no checkpoint of {', '.join(methods)} in {folder}; "
@@ -221,7 +229,7 @@ def _main(args, views: list[int], methods: list[str]) -> int:
                                config=args.config, split=args.split, device=args.device,
                                per_category=args.per_category,
                                order_per_category=args.order_per_category,
-                               n_orders=args.orders, threads=args.threads)
+                               n_orders=args.orders, threads=args.threads, data=args.data)
     atomic_write_text(out / "summary_evaluate.json", json.dumps(summary, indent=1))
     print(f"wrote {len(summary['files'])} files to {args.out} in {summary['seconds']} s")
     return 0

@@ -223,6 +223,7 @@ class TrainConfig:
     types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
     uniform_types: float = 0.0  # share of the warm-up with P held uniform (UNIFORM_TYPES)
     precision: str = "fp32"  # fp32, bf16, fp16 or auto (mva_tutorial.mixed_precision)
+    data: str = "procedural"  # or shapenet:PATH[:SYNSETS] (mva_tutorial.data.sources)
     fast: bool = True  # the fast path (mva_tutorial.fast.fast_step); --no-fast: the plain one
     select: bool = True  # each stage ends with its best validated state (mva_tutorial.selection)
 

@@ -24,6 +24,7 @@ import torch.distributed as dist
 
 from . import data
 from ._validate import name_disk_full
+from .data.sources import parse_data, prepare_data
 from .fast import ThreadTuner
 from .methods import (
     build_model,
@@ -213,6 +214,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
                          f"{cfg.pretrain_steps}")
     check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
+    cfg = dataclasses.replace(cfg, data=str(parse_data(cfg.data)))  # ValueError: a bad --data
     cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
     model_kw = _model_options(cfg, spec)
     run = preset(cfg.config)  # ValueError naming the presets
@@ -234,12 +236,14 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     out.mkdir(parents=True, exist_ok=True)
 
     if rank == 0:  # build the data once, before the other ranks read it
-        data.ensure_dataset(run.dataset, splits=("train", "val"))
+        prepare_data(cfg.data, run.dataset, splits=("train", "val"))
     if world > 1:
         dist.barrier()
-    train_set = data.MVADataset("train", hi, cfg.n_novel, config=run.dataset,
-                                views="random")  # all candidate views, in random order
-    val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=run.dataset)
+    root = prepare_data(cfg.data, run.dataset, splits=("train", "val"))  # built: its folder
+    train_set = data.MVADataset("train", hi, cfg.n_novel, config=run.dataset, root=root,
+                                views="random", build=False)  # every view, in random order
+    val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=run.dataset, root=root,
+                              build=False)
     gen = torch.Generator().manual_seed(cfg.seed)  # the shuffling of both stages' batches
 
     torch.manual_seed(cfg.seed)  # identical initial weights on every rank

@@ -299,6 +299,10 @@ def main(argv=None) -> int:
                         "before the types compete: the type schedule (default: the preset's, "
                         "0.3 for reduced, run_config.UNIFORM_TYPES; 0 for tiny); 0 is the plain "
                         "warm-up")
+    p.add_argument("--data", default="procedural",
+                   help="the objects: procedural (default, the package's 13 categories) or "
+                        "shapenet:PATH[:SYNSETS], a ShapeNetCore v1 or v2 tree, rendered once "
+                        "into the cache (mva_tutorial.data.sources)")
     p.add_argument("--precision", default="fp32", choices=list(PRECISIONS),
                    help="fp32 (default, the shipped recipe), bf16 autocast, fp16 autocast with a "
                         "gradient scaler (CUDA), or auto: bf16 where the GPU has it, else fp16; "
@@ -336,7 +340,7 @@ def _main(args) -> int:
     cfg = TrainConfig.from_preset(
         preset(args.config), method=args.method, seed=args.seed,
         detach_coords=not args.no_detach, fast=not args.no_fast, select=not args.no_select,
-        precision=args.precision,
+        precision=args.precision, data=args.data,
         types=None if args.types is None else tuple(args.types.split(",")), **overrides)
     if args.plan:
         from .plan import format_plan, plan_run

@@ -21,6 +21,7 @@ from ..run_config import dataset_config, preset_names
 from .config import CONFIGS
 from .manifest import SPLITS
 from .procedural import build
+from .sources import parse_data, prepare_data
 
 
 def main(argv=None) -> int:
@@ -35,8 +36,15 @@ def main(argv=None) -> int:
     b.add_argument("--out", default=None, help="output folder (default: the cache)")
     b.add_argument("--workers", type=int, default=2)
     b.add_argument("--splits", default=",".join(SPLITS), help="comma-separated splits to build")
+    b.add_argument("--data", default="procedural",
+                   help="procedural (default) or shapenet:PATH[:SYNSETS]: a ShapeNetCore v1 or "
+                        "v2 tree, rendered at --config's size into the cache (all splits)")
     args = p.parse_args(argv)
     try:
+        if parse_data(args.data).kind != "procedural":
+            root = prepare_data(args.data, dataset_config(args.config), workers=args.workers)
+            print(f"ShapeNet renders in {root}")
+            return 0
         report = build(dataset_config(args.config), args.out, args.workers,
                        tuple(args.splits.split(",")))
     except (ValueError, OSError) as e:  # a user's error: one line, no traceback

@@ -41,7 +41,10 @@ SHAPENET_SYNSETS = {
 
 def find_shapenet_models(root: str | os.PathLike, synsets=None) -> list[tuple[str, str, Path]]:
     """``(synset, model_id, obj_path)`` for every ``<root>/<synset>/<model>/models/
-    model_normalized.obj`` under ``root``, sorted; ``synsets`` restricts the synset ids."""
+    model_normalized.obj`` (ShapeNetCore v2) or ``<root>/<synset>/<model>/model.obj`` (v1)
+    under ``root``, sorted; ``synsets`` restricts the synset ids. v1's models are rotated as
+    v2's are (:data:`SHAPENET_TO_CANONICAL`): an assumption, not checked on a v1 tree here;
+    look at a few renders of yours before training."""
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"ShapeNet root {root} is not a folder")
@@ -50,12 +53,14 @@ def find_shapenet_models(root: str | os.PathLike, synsets=None) -> list[tuple[st
                         "bare string (which would be read as its characters)")
     wanted = None if synsets is None else {str(s) for s in synsets}
     found = []
-    for obj in sorted(root.glob("*/*/models/model_normalized.obj")):
-        synset, model = obj.parts[-4], obj.parts[-3]
+    v2 = sorted(root.glob("*/*/models/model_normalized.obj"))
+    for obj in v2 or sorted(root.glob("*/*/model.obj")):
+        synset, model = (obj.parts[-4], obj.parts[-3]) if v2 else (obj.parts[-3], obj.parts[-2])
         if wanted is None or synset in wanted:
             found.append((synset, model, obj))
     if not found:
-        raise FileNotFoundError(f"no <synset>/<model>/models/model_normalized.obj under {root}"
+        raise FileNotFoundError(f"no <synset>/<model>/models/model_normalized.obj (or v1's "
+                                f"<synset>/<model>/model.obj) under {root}"
                                 + (f" for synsets {sorted(wanted)}" if wanted else ""))
     return found
 

@@ -6,6 +6,7 @@ process or in worker processes, and the view-order test) as an
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 from ..data import MVADataset
@@ -22,7 +23,8 @@ def evaluate_split(models: dict, methods: Sequence[str] | None = None,
                    views: Sequence[int] = DEFAULT_VIEWS, split: str = "test",
                    config: str = "small", device: str = "cpu", per_category: int | None = None,
                    limit: int | None = None, order_per_category: int = 2, n_orders: int = 3,
-                   workers: int = 1, verbose: bool = True) -> EvaluationResults:
+                   workers: int = 1, verbose: bool = True,
+                   root: str | os.PathLike | None = None) -> EvaluationResults:
     """Evaluate ``models`` (``{method: model}``) on ``split`` of the ``config`` dataset.
 
     Args:
@@ -35,17 +37,21 @@ def evaluate_split(models: dict, methods: Sequence[str] | None = None,
             (:func:`~mva_tutorial.view_order.order_sensitivity`).
         workers: processes that share the objects (1: this process;
             :func:`~mva_tutorial.evaluation.workers.evaluate_methods_parallel`).
+        root: a built dataset's folder (a ShapeNet tree's renders,
+            :func:`mva_tutorial.data.sources.prepare_data`); default: the procedural
+            ``config`` dataset of the cache, built if missing.
 
     Returns the :class:`EvaluationResults` (``missing`` and ``checkpoints`` left empty).
     """
     views = sorted({int(k) for k in views})
-    dataset = MVADataset(split, n_views=max(views), n_novel=5, config=config)
+    dataset = MVADataset(split, n_views=max(views), n_novel=5, config=config, root=root,
+                         build=root is None)
     idx = subset_indices(dataset, per_category, limit)
     if not models:
         metrics = {}
     elif workers > 1:
-        metrics = evaluate_methods_parallel(models, (split, max(views), 5, config), views, idx,
-                                            device, workers=workers, verbose=verbose)
+        metrics = evaluate_methods_parallel(models, (split, max(views), 5, config, root), views,
+                                            idx, device, workers=workers, verbose=verbose)
     else:
         metrics = evaluate_methods(models, dataset, views, idx, device, verbose=verbose)
     order = {}

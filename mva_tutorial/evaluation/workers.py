@@ -61,8 +61,10 @@ def _init_worker(queue) -> None:
 def _evaluate_part(models: dict, dataset_args: tuple, views, indices, device, batch_size,
                    image_metrics) -> dict:
     torch.set_num_threads(1)
-    split, n_views, n_novel, config = dataset_args
-    dataset = MVADataset(split, n_views=n_views, n_novel=n_novel, config=config, build=False)
+    split, n_views, n_novel, config, *rest = dataset_args
+    root = rest[0] if rest else None
+    dataset = MVADataset(split, n_views=n_views, n_novel=n_novel, config=config, root=root,
+                         build=False)
     report = _PROGRESS.put if _PROGRESS is not None else None
     return evaluate_methods(models, dataset, views, indices, device, batch_size, image_metrics,
                             verbose=False, on_batch=report)
@@ -98,7 +100,7 @@ def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence
     """:func:`~mva_tutorial.evaluation.scoring.evaluate_methods` over ``workers`` processes.
 
     Args:
-        dataset_args: ``(split, n_views, n_novel, config)`` of the
+        dataset_args: ``(split, n_views, n_novel, config)`` or ``(..., root)`` of the
             :class:`~mva_tutorial.data.MVADataset` (each worker opens it; the dataset must be
             built).
         indices: the objects, in order; the other arguments as ``evaluate_methods``.
