@@ -37,7 +37,7 @@ def saved_tensor_bytes(fn, exclude: tuple[torch.Tensor, ...] = ()) -> tuple[obje
     """``(fn(), bytes)``: the bytes of every storage autograd saves for the backward while
     ``fn`` runs, each storage counted once, those of ``exclude`` (the parameters) left out.
 
-    >>> w = torch.ones(3, requires_grad=True)
+    >>> w = torch.ones(1, requires_grad=True)
     >>> _, n = saved_tensor_bytes(lambda: (w * torch.ones(1000)).sum(), exclude=(w,))
     >>> n  # the 1000 floats w is multiplied by
     4000
@@ -69,7 +69,8 @@ def plan_run(cfg: TrainConfig, device: str = "cpu", timed_steps: int = 3,
     folder, counts one sample's saved tensors, then times ``timed_steps`` steps of each stage
     after one untimed. Nothing of the run is kept.
     """
-    from .train import setup_run, train_step
+    from .run_state import setup_run
+    from .train_step import train_step
 
     with tempfile.TemporaryDirectory() as tmp:
         state = setup_run(cfg, tmp)
@@ -120,7 +121,8 @@ def measure_step_memory(cfg: TrainConfig) -> dict:
     ``{"before", "peak", "step"}`` in bytes."""
     import re
 
-    from .train import setup_run, train_step
+    from .run_state import setup_run
+    from .train_step import train_step
 
     def status(key: str) -> int:
         with open("/proc/self/status") as f:

@@ -39,7 +39,6 @@ DistributedDataParallel (gloo on CPU, nccl on GPU); rank 0 logs and saves.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import sys
 import time
@@ -49,10 +48,9 @@ import torch
 import torch.distributed as dist
 
 from . import data
-from .fast import fast_step
 from .methods import METHODS
 from .metrics import choose_threshold
-from .mixed_precision import PRECISIONS, autocast, backward_and_step
+from .mixed_precision import PRECISIONS
 from .pretrained import save_checkpoint
 from .progress import add_quiet_argument, progress_on
 from .run_config import (  # re-exported: train.TrainConfig, train.RUN_CONFIGS, ...
@@ -64,8 +62,9 @@ from .run_config import (  # re-exported: train.TrainConfig, train.RUN_CONFIGS, 
     preset,
     preset_names,
 )
-from .run_state import RunState, endless_batches, first_views, setup_run, to_device
+from .run_state import RunState, endless_batches, first_views, setup_run
 from .selection import joint_score, warmup_score
+from .train_step import train_step
 from .validation import validate, validate_warmup
 
 __all__ = ["PRETRAIN_STEPS", "RUN_CONFIGS", "RunState", "TrainConfig", "check_train_views",
@@ -74,46 +73,6 @@ __all__ = ["PRETRAIN_STEPS", "RUN_CONFIGS", "RunState", "TrainConfig", "check_tr
 
 # the names the pinned scripts of experiments/ import from this module
 _cosine, _batches, _first_views = cosine_schedule, endless_batches, first_views
-
-
-def train_step(state: RunState, warming: bool) -> tuple[torch.Tensor, dict]:
-    """One optimiser step of the warm-up (``warming``) or the joint stage; returns the loss
-    and its terms. The fast path (``cfg.fast``): the batch checked once, the forward without
-    value checks and, on the CPU, the stage's tuned thread count (:mod:`mva_tutorial.fast`)."""
-    cfg = state.cfg
-    if warming:
-        _type_schedule(state)
-        batch = to_device(first_views(next(state.warm_batches), cfg.n_views), state.dev)
-        o, sc = state.warm_opt, state.warm_sched
-    else:
-        lo, hi = state.views
-        k = int(torch.randint(lo, hi + 1, (1,), generator=state.view_rng))
-        batch = to_device(first_views(next(state.joint_batches), k), state.dev)
-        o, sc = state.opt, state.sched
-    with fast_step(batch, state.tuners[warming]) if cfg.fast else contextlib.nullcontext():
-        with autocast(cfg.precision, state.dev):  # fp32: nothing (mva_tutorial.mixed_precision)
-            terms = state.stages(batch, warmup=warming)
-            loss = sum(cfg.weights[name] * v.float() for name, v in terms.items())
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"non-finite loss at step {state.step}: "
-                                     f"{ {n: float(v) for n, v in terms.items()} }")
-        o.zero_grad(set_to_none=True)
-        backward_and_step(loss, o, state.model.parameters(), state.scaler, max_norm=5.0)
-    sc.step()
-    return loss, terms
-
-
-def _type_schedule(state: RunState) -> None:
-    """The type schedule before warm-up step ``state.step``: P held uniform in the warm-up's
-    terms for the first ``state.n_uniform`` steps; at step ``n_uniform`` the probability head
-    is zeroed (P uniform, the ``types_compete`` event) and the types compete from then on."""
-    warm, n = state.warm, state.n_uniform
-    if n == 0:  # no schedule, or a warm-up without types (run_state: n_uniform)
-        return
-    warm.uniform_types = state.step < n
-    if state.step == n:
-        state.model.encoder.reset_type_head()
-        state.log({"event": "types_compete", "step": n})
 
 
 def _validate_step(state: RunState, warming: bool, bar) -> None:

@@ -1,0 +1,44 @@
+"""One optimiser step (mva_tutorial.train_step): it moves the parameters of its stage only,
+and the type schedule zeroes the probability head at the step it names."""
+
+from __future__ import annotations
+
+import json
+
+import torch
+
+from mva_tutorial.run_config import TrainConfig
+from mva_tutorial.train import setup_run
+from mva_tutorial.train_step import train_step
+
+
+def _params(module):
+    return {n: p.detach().clone() for n, p in module.named_parameters()}
+
+
+def test_a_warmup_step_moves_f_theta_only_and_a_joint_step_moves_the_rest(tmp_path):
+    state = setup_run(TrainConfig.from_preset("tiny", pretrain_steps=4, steps=2, select=False,
+                                              val_every=1000), tmp_path)
+    before = _params(state.model)
+    loss, terms = train_step(state, warming=True)
+    after = _params(state.model)
+    moved = {n for n in before if not torch.equal(before[n], after[n])}
+    assert moved and all(n.startswith("encoder.") for n in moved), sorted(moved)[:5]
+    assert torch.isfinite(loss) and {"coord", "spurious"} <= set(terms)
+    train_step(state, warming=False)
+    joint = {n for n, p in _params(state.model).items() if not torch.equal(after[n], p)}
+    assert any(not n.startswith("encoder.") for n in joint)
+
+
+def test_the_type_schedule_zeroes_the_head_at_its_step(tmp_path):
+    state = setup_run(TrainConfig.from_preset("tiny", pretrain_steps=4, steps=0, select=False,
+                                              val_every=1000, uniform_types=0.5), tmp_path)
+    assert state.n_uniform == 2
+    for _ in range(2):
+        train_step(state, warming=True)
+        state.step += 1
+    head = state.model.encoder.prob_head
+    assert any(p.abs().sum() > 0 for p in head.parameters())
+    train_step(state, warming=True)  # step 2: the head is zeroed first, then it learns again
+    events = [json.loads(line) for line in state.files["running_log"].read_text().splitlines()]
+    assert {"event": "types_compete", "step": 2} in events
