@@ -22,7 +22,7 @@ from torch import nn
 from .models import ModelConfig, MultiViewAggregator, occupancy_loss
 from .models.dnp import DepthPoseModel, DnPConfig, depth_loss, pose_loss
 from .models.r2n2 import R2N2Config, R2N2Model
-from .run_config import MODEL_SIZES
+from .run_config import MODEL_SIZES, PAPER_SCALE
 from .symmetry import TYPES, coord_loss, spurious_loss
 
 
@@ -207,7 +207,11 @@ def model_config(method: str, size: str = "default", **overrides) -> object:
     if size not in MODEL_SIZES:
         raise ValueError(f"size must be one of {list(MODEL_SIZES)}, got {size!r}")
     kw = dict(spec.fixed, **overrides)
-    return spec.config_class.tiny(**kw) if size == "tiny" else spec.config_class(**kw)
+    if size == "tiny":
+        return spec.config_class.tiny(**kw)
+    if size == "paper":
+        return spec.config_class(**{**PAPER_SCALE, **kw})
+    return spec.config_class(**kw)
 
 
 def build_model(method: str, size: str = "default", **overrides) -> nn.Module:

@@ -49,7 +49,12 @@ measured it). The ``reduced`` preset uses it (``ours`` is trained with it; the o
 methods are unchanged by it); the ``tiny`` preset keeps the plain warm-up (``uniform_types =
 0``)."""
 
-MODEL_SIZES = ("default", "tiny")  # the sizes mva_tutorial.methods.model_config takes
+MODEL_SIZES = ("default", "tiny", "paper")  # the sizes mva_tutorial.methods.model_config takes
+
+PAPER_SCALE = {"image_size": 224, "ray_grid": 56, "depth_samples": 64, "resolution": 32}
+"""The model fields of the ``paper`` size: the paper's 224 x 224 inputs and renders, its
+renderer's 56 x 56 rays of 64 depth samples, its 32^3 grid (section 4, appendix A2); every
+other field is the ``default`` size's (the paper gives no widths: DESIGN.md section 7)."""
 
 
 def check_fraction(value, name: str) -> float:
@@ -78,7 +83,7 @@ class Preset:
     >>> Preset("demo", "huge", "tiny", 0, 5, 2, 5, 4, 1e-3)
     Traceback (most recent call last):
     ...
-    ValueError: Preset.dataset must be one of ['small', 'tiny'], got 'huge'
+    ValueError: Preset.dataset must be one of ['paper', 'small', 'tiny'], got 'huge'
     """
 
     name: str
@@ -96,6 +101,9 @@ class Preset:
     # the share of the warm-up during which f_theta's type probabilities are held uniform
     # (TrainConfig.uniform_types, the type schedule: DESIGN.md section 7)
     uniform_types: float = 0.0
+    # (warm-up epochs, joint epochs): the step counts come from the training set's size at
+    # the start of the run (TrainConfig.epochs); None: the step fields above
+    epochs: tuple[float, float] | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -143,6 +151,12 @@ PRESETS: dict[str, Preset] = {
                       uniform_types=UNIFORM_TYPES),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
                    batch_size=2, val_every=10, val_objects=8, lr=1e-3),
+    # the paper's scale (section 4, appendix A2; what it does not give: DESIGN.md section 7):
+    # 224 x 224, 32^3, 56 x 56 rays of 64 samples; 12 joint epochs as its baselines, 2 warm-up
+    # epochs, batch 8, Adam 1e-3, the type schedule; for --data shapenet:PATH and a GPU
+    "paper": Preset("paper", dataset="paper", model="paper", pretrain_steps=1, steps=1,
+                    batch_size=8, val_every=1000, val_objects=260, lr=1e-3,
+                    uniform_types=UNIFORM_TYPES, epochs=(2.0, 12.0)),
 }
 PRESET_ALIASES: dict[str, str] = {"small": "reduced"}  # alias -> preset name
 
@@ -154,7 +168,7 @@ def preset_names() -> list[str]:
     choices of the command lines.
 
     >>> preset_names()
-    ['reduced', 'small', 'tiny']
+    ['paper', 'reduced', 'small', 'tiny']
     """
     return sorted({*PRESETS, *PRESET_ALIASES})
 
@@ -169,7 +183,7 @@ def preset(name: str | Preset) -> Preset:
     >>> preset("huge")
     Traceback (most recent call last):
     ...
-    ValueError: unknown config 'huge'; choose one of ['reduced', 'small', 'tiny']
+    ValueError: unknown config 'huge'; choose one of ['paper', 'reduced', 'small', 'tiny']
     """
     if isinstance(name, Preset):
         return name
@@ -190,7 +204,7 @@ def dataset_config(name: str | Preset | DatasetConfig) -> DatasetConfig:
     >>> dataset_config("huge")
     Traceback (most recent call last):
     ...
-    ValueError: unknown config 'huge'; choose one of ['reduced', 'small', 'tiny']
+    ValueError: unknown config 'huge'; choose one of ['paper', 'reduced', 'small', 'tiny']
     """
     if isinstance(name, DatasetConfig):
         return name
@@ -222,6 +236,7 @@ class TrainConfig:
     weights: dict | None = None  # loss term -> weight; None: the method's defaults
     types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
     uniform_types: float = 0.0  # share of the warm-up with P held uniform (UNIFORM_TYPES)
+    epochs: tuple[float, float] | None = None  # (warm-up, joint) epochs: steps from the data
     precision: str = "fp32"  # fp32, bf16, fp16 or auto (mva_tutorial.mixed_precision)
     data: str = "procedural"  # or shapenet:PATH[:SYNSETS] (mva_tutorial.data.sources)
     fast: bool = True  # the fast path (mva_tutorial.fast.fast_step); --no-fast: the plain one
@@ -248,7 +263,10 @@ class TrainConfig:
         pretrain_steps, steps = p.steps_of(overrides.get("method", cls.method))
         fields = dict(config=p.name, steps=steps, pretrain_steps=pretrain_steps,
                       batch_size=p.batch_size, lr=p.lr, val_every=p.val_every,
-                      val_objects=p.val_objects, uniform_types=p.uniform_types)
+                      val_objects=p.val_objects, uniform_types=p.uniform_types,
+                      epochs=p.epochs)
+        if "steps" in overrides or "pretrain_steps" in overrides:
+            fields["epochs"] = None  # step counts given: they win over the preset's epochs
         return cls(**{**fields, **overrides})
 
 

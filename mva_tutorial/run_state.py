@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import math
 import os
 import shutil
 import sys
@@ -78,6 +79,24 @@ def first_views(batch: dict, k: int) -> dict:
     ``cam2world``, ``nocs``, ``depth`` and ``view_ids`` (the loader shuffles their order)."""
     keys = ("rgb", "mask", "cam2world", "nocs", "depth", "view_ids")
     return {n: v[:, :k] if n in keys else v for n, v in batch.items()}
+
+
+def steps_from_epochs(cfg: TrainConfig, n_train: int, world: int = 1) -> TrainConfig:
+    """``cfg`` with its step counts from its ``epochs`` ``(warm-up, joint)`` and ``n_train``
+    training objects at ``cfg.batch_size`` on ``world`` processes; ``cfg`` as it is without.
+
+    >>> c = TrainConfig(batch_size=8, epochs=(2.0, 12.0))
+    >>> steps_from_epochs(c, 1000).pretrain_steps, steps_from_epochs(c, 1000).steps
+    (250, 1500)
+    """
+    if cfg.epochs is None:
+        return cfg
+    warm, joint = (float(e) for e in cfg.epochs)
+    if warm < 0 or joint <= 0:
+        raise ValueError(f"epochs must be (warm-up >= 0, joint > 0), got {cfg.epochs}")
+    per_epoch = max(1, math.ceil(n_train / (cfg.batch_size * world)))
+    return dataclasses.replace(cfg, pretrain_steps=round(warm * per_epoch),
+                               steps=max(1, round(joint * per_epoch)))
 
 
 def endless_batches(dataset, cfg: TrainConfig, world: int, rank: int,
@@ -244,6 +263,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
                                 views="random", build=False)  # every view, in random order
     val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=run.dataset, root=root,
                               build=False)
+    cfg = steps_from_epochs(cfg, len(train_set), world)  # a preset in epochs: the paper's
     gen = torch.Generator().manual_seed(cfg.seed)  # the shuffling of both stages' batches
 
     torch.manual_seed(cfg.seed)  # identical initial weights on every rank

@@ -231,8 +231,9 @@ def main(argv=None) -> int:
                         "dnp (Depth and Pose) or "
                         "r2n2 (3D-R2N2)")
     p.add_argument("--config", default="reduced", choices=preset_names(),
-                   help="the preset: reduced (default: the README's 35-minute CPU run; its "
-                        "alias small) or tiny (seconds), as in python -m mva_tutorial.evaluate")
+                   help="the preset: reduced (default, the shipped CPU recipe; its alias "
+                        "small), tiny (seconds) or paper (the paper's scale: 224 x 224, 56 x 56 "
+                        "rays of 64 samples, steps from epochs; for --data shapenet:PATH)")
     p.add_argument("--out", default="runs",
                    help="output folder (default: runs; the shipped checkpoints were trained "
                         "into data_small/checkpoints)")
@@ -242,6 +243,8 @@ def main(argv=None) -> int:
     p.add_argument("--pretrain-steps", type=int, default=None,
                    help="warm-up steps of the per-pixel networks alone, before the joint steps "
                         "(default: the config's; 0 for none)")
+    p.add_argument("--batch-size", type=int, default=None,
+                   help="objects per step and process (default: the preset's)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
                    help="cpu (default) or cuda")
     p.add_argument("--resume", action="store_true", help="continue from <out>/<method>_last.pt")
@@ -293,7 +296,8 @@ def main(argv=None) -> int:
 
 def _main(args) -> int:
     overrides = {k: v for k, v in (("steps", args.steps), ("pretrain_steps", args.pretrain_steps),
-                                   ("uniform_types", args.uniform_types)) if v is not None}
+                                   ("uniform_types", args.uniform_types),
+                                   ("batch_size", args.batch_size)) if v is not None}
     if args.train_views is not None:
         overrides["train_views"] = check_train_views(args.train_views)
     cfg = TrainConfig.from_preset(

@@ -213,7 +213,7 @@ def test_cli_unknown_config_is_refused_before_out_is_made(tmp_path, capsys):
         E.main(["--config", "huge", "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert exc.value.code == 2 and "invalid choice: 'huge'" in err
-    assert "'reduced', 'small', 'tiny'" in err  # the presets of every --config
+    assert "'paper', 'reduced', 'small', 'tiny'" in err  # the presets of every --config
     assert not (tmp_path / "out").exists()
 
 

@@ -42,7 +42,10 @@ def test_model_config_per_size(method):
     assert tiny.image_size < default.image_size and tiny.resolution <= default.resolution
     for field, value in METHODS[method].fixed.items():  # the method's fields at both sizes
         assert getattr(tiny, field) == getattr(default, field) == value
-    assert set(MODEL_SIZES) == {"default", "tiny"}
+    assert set(MODEL_SIZES) == {"default", "tiny", "paper"}
+    paper = model_config(method, "paper")  # the paper's renders and rays (run_config)
+    assert (paper.image_size, paper.ray_grid, paper.depth_samples) == (224, 56, 64)
+    assert paper.resolution == 32 and type(paper) is type(default)
 
 
 def test_unknown_method_and_size_are_named_with_the_known_ones():
@@ -50,7 +53,8 @@ def test_unknown_method_and_size_are_named_with_the_known_ones():
         method_spec("nope")
     with pytest.raises(ValueError, match="unknown method 'nope'"):
         build_model("nope")
-    with pytest.raises(ValueError, match=r"size must be one of \['default', 'tiny'\], got 'huge'"):
+    with pytest.raises(ValueError,
+                       match=r"size must be one of \['default', 'tiny', 'paper'\], got 'huge'"):
         model_config("ours", "huge")
 
 

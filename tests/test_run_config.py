@@ -32,12 +32,12 @@ def test_aliases_name_one_preset():
     assert PRESET_ALIASES == {"small": "reduced"}
     assert preset("small") is preset("reduced") is PRESETS["reduced"]
     assert preset(PRESETS["tiny"]) is PRESETS["tiny"]
-    assert preset_names() == ["reduced", "small", "tiny"]
+    assert preset_names() == ["paper", "reduced", "small", "tiny"]
 
 
 @pytest.mark.parametrize("bad", ["huge", "", None, 3])
 def test_unknown_preset_names_the_choices(bad):
-    with pytest.raises(ValueError, match=r"choose one of \['reduced', 'small', 'tiny'\]"):
+    with pytest.raises(ValueError, match=r"choose one of \['paper', 'reduced', 'small', 'tiny'\]"):
         preset(bad)
 
 

@@ -97,3 +97,55 @@ def test_train_evaluate_and_data_build_on_a_shapenet_tree(tree, tmp_path):
                 str(tmp_path / "r2"), "--quiet"], cache)
     assert bad.returncode == 2 and "not a ShapeNetCore tree" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def _run_group(cmd, env, timeout):
+    """``cmd`` in a process group of its own, killed whole (by its id) if it overruns."""
+    import signal
+
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        raise AssertionError(f"{cmd[:6]} ran past {timeout} s:\n{err[-3000:]}") from None
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+@pytest.mark.slow
+def test_the_paper_preset_trains_and_evaluates_on_a_shapenet_tree(tree, tmp_path):
+    """The ``paper`` preset (224 x 224, 56 x 56 rays of 64 samples) at batch 1 on the fixture:
+    two warm-up and two joint steps, one evaluation, then two steps under torchrun with two
+    gloo processes."""
+    cache = tmp_path / "cache"
+    data = f"shapenet:{tree}"
+    env = {**os.environ, "MVA_TUTORIAL_CACHE": str(cache), "PYOPENGL_PLATFORM": "egl",
+           "OMP_NUM_THREADS": "1"}
+    common = ["--config", "paper", "--data", data, "--batch-size", "1", "--steps", "2",
+              "--pretrain-steps", "2", "--quiet"]
+    runs = tmp_path / "runs"
+    trained = _run_group([sys.executable, "-m", "mva_tutorial", "train", *common, "--out",
+                          str(runs)], env, 1500)
+    assert trained.returncode == 0, trained.stderr[-3000:]
+    log = [json.loads(line) for line in (runs / "ours_log.jsonl").read_text().splitlines()]
+    assert log[0]["config"]["config"] == "paper" and log[0]["config"]["batch_size"] == 1
+    from mva_tutorial.pretrained import load_checkpoint
+
+    model, _ = load_checkpoint(runs / "ours.pt")
+    c = model.config
+    assert (c.image_size, c.ray_grid, c.depth_samples, c.resolution) == (224, 56, 64, 32)
+    res = tmp_path / "res"
+    evaluated = _run_group([sys.executable, "-m", "mva_tutorial", "evaluate", "--config",
+                            "paper", "--data", data, "--methods", "ours", "--checkpoints",
+                            str(runs), "--views", "4", "--limit", "1", "--out", str(res),
+                            "--order-per-category", "0", "--quiet"], env, 900)
+    assert evaluated.returncode == 0, evaluated.stderr[-3000:]
+    assert (res / "iou.csv").is_file()
+    ddp = _run_group([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
+                      "--master_port=29531", "-m", "mva_tutorial.train", *common, "--out",
+                      str(tmp_path / "ddp")], env, 1500)
+    assert ddp.returncode == 0, ddp.stderr[-3000:]
+    assert (tmp_path / "ddp" / "ours.pt").is_file()
+    assert not list((tmp_path / "ddp").glob("params_rank*"))  # rank 0 alone writes

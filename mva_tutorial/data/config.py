@@ -62,6 +62,8 @@ class DatasetConfig:
 CONFIGS = {
     "tiny": DatasetConfig("tiny", objects_per_category=4, image_size=32, grid=16),
     "small": DatasetConfig("small", objects_per_category=50),
+    # the paper's renders (section 4): 224 x 224 images, a 32^3 grid; meant for --data shapenet
+    "paper": DatasetConfig("paper", objects_per_category=50, image_size=224, grid=32),
 }
 
 
