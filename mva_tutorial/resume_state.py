@@ -52,7 +52,7 @@ class BatchStream:
     """
 
     def __init__(self, dataset, batch_size: int, gen: torch.Generator, world: int = 1,
-                 rank: int = 0, seed: int = 0):
+                 rank: int = 0, seed: int = 0, workers: int = 0, pin_memory: bool = False):
         if world > 1:
             base = torch.utils.data.DistributedSampler(dataset, world, rank, seed=seed)
             self._dist = base
@@ -62,8 +62,13 @@ class BatchStream:
         self.gen, self.batch_size = gen, int(batch_size)
         self.sampler = _SkipFirst(base)
         # generator=gen: the loader's own draw at each epoch comes from gen, as with shuffle
-        self.loader = torch.utils.data.DataLoader(dataset, batch_size, sampler=self.sampler,
-                                                  drop_last=True, generator=gen)
+        # workers > 0: items read in worker processes (kept across epochs), batches in pinned
+        # memory for a GPU when pin_memory
+        self.loader = torch.utils.data.DataLoader(
+            dataset, batch_size, sampler=self.sampler, drop_last=True, generator=gen,
+            num_workers=int(workers), pin_memory=pin_memory,
+            persistent_workers=int(workers) > 0,
+            multiprocessing_context="spawn" if int(workers) > 0 else None)
         self.epoch, self.used, self._it, self._order = 0, 0, None, None
 
     def __iter__(self) -> BatchStream:

@@ -239,6 +239,7 @@ class TrainConfig:
     epochs: tuple[float, float] | None = None  # (warm-up, joint) epochs: steps from the data
     precision: str = "fp32"  # fp32, bf16, fp16 or auto (mva_tutorial.mixed_precision)
     data: str = "procedural"  # or shapenet:PATH[:SYNSETS] (mva_tutorial.data.sources)
+    workers: int = 0  # DataLoader worker processes (0: batches built in the training process)
     fast: bool = True  # the fast path (mva_tutorial.fast.fast_step); --no-fast: the plain one
     select: bool = True  # each stage ends with its best validated state (mva_tutorial.selection)
 

@@ -24,7 +24,7 @@ import torch
 import torch.distributed as dist
 
 from . import data
-from ._validate import name_disk_full
+from ._validate import check_positive_int, name_disk_full
 from .data.sources import parse_data, prepare_data
 from .fast import ThreadTuner
 from .methods import (
@@ -100,11 +100,12 @@ def steps_from_epochs(cfg: TrainConfig, n_train: int, world: int = 1) -> TrainCo
 
 
 def endless_batches(dataset, cfg: TrainConfig, world: int, rank: int,
-                    gen: torch.Generator) -> BatchStream:
+                    gen: torch.Generator, pin_memory: bool = False) -> BatchStream:
     """Endless shuffled batches of ``dataset``, epoch after epoch, that a resume file can save
     and restore mid-epoch (:class:`~mva_tutorial.resume_state.BatchStream`; under torchrun a
     DistributedSampler's epoch is set, so every rank draws a different shard each epoch)."""
-    return BatchStream(dataset, cfg.batch_size, gen, world, rank, cfg.seed)
+    return BatchStream(dataset, cfg.batch_size, gen, world, rank, cfg.seed, workers=cfg.workers,
+                       pin_memory=pin_memory)
 
 
 class Stages(torch.nn.Module):
@@ -233,6 +234,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
                          f"{cfg.pretrain_steps}")
     check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
+    check_positive_int(cfg.workers, "workers (--workers)", minimum=0)
     cfg = dataclasses.replace(cfg, data=str(parse_data(cfg.data)))  # ValueError: a bad --data
     cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
     model_kw = _model_options(cfg, spec)
@@ -260,7 +262,8 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         dist.barrier()
     root = prepare_data(cfg.data, run.dataset, splits=("train", "val"))  # built: its folder
     train_set = data.MVADataset("train", hi, cfg.n_novel, config=run.dataset, root=root,
-                                views="random", build=False)  # every view, in random order
+                                views="random", build=False,  # every view, in random order
+                                lazy=cfg.workers > 0)  # workers read the files themselves
     val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=run.dataset, root=root,
                               build=False)
     cfg = steps_from_epochs(cfg, len(train_set), world)  # a preset in epochs: the paper's
@@ -325,8 +328,8 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         states=states, n_warm=n_warm,
         n_uniform=_uniform_steps(cfg, warm, n_warm),
         total=n_warm + cfg.steps, step=step, views=(lo, hi),
-        warm_batches=endless_batches(warm_set, cfg, world, rank, gen),
-        joint_batches=endless_batches(train_set, cfg, world, rank, gen),
+        warm_batches=endless_batches(warm_set, cfg, world, rank, gen, dev.type == "cuda"),
+        joint_batches=endless_batches(train_set, cfg, world, rank, gen, dev.type == "cuda"),
         view_rng=torch.Generator().manual_seed(cfg.seed + 1 + step),  # the same on every rank
         # the fast path's thread count that measures fastest, one tuner per stage on the CPU
         tuners={w: ThreadTuner() if dev.type == "cpu" else None for w in (True, False)},

@@ -243,6 +243,10 @@ def main(argv=None) -> int:
     p.add_argument("--pretrain-steps", type=int, default=None,
                    help="warm-up steps of the per-pixel networks alone, before the joint steps "
                         "(default: the config's; 0 for none)")
+    p.add_argument("--workers", type=int, default=0,
+                   help="DataLoader worker processes that read and batch the objects (default "
+                        "0: in the training process, everything in memory; N > 0: each object "
+                        "read from its file when drawn, batches pinned for a GPU)")
     p.add_argument("--batch-size", type=int, default=None,
                    help="objects per step and process (default: the preset's)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
@@ -303,7 +307,7 @@ def _main(args) -> int:
     cfg = TrainConfig.from_preset(
         preset(args.config), method=args.method, seed=args.seed,
         detach_coords=not args.no_detach, fast=not args.no_fast, select=not args.no_select,
-        precision=args.precision, data=args.data,
+        precision=args.precision, data=args.data, workers=args.workers,
         types=None if args.types is None else tuple(args.types.split(",")), **overrides)
     if args.plan:
         from .plan import format_plan, plan_run

@@ -42,3 +42,28 @@ def test_the_type_schedule_zeroes_the_head_at_its_step(tmp_path):
     train_step(state, warming=True)  # step 2: the head is zeroed first, then it learns again
     events = [json.loads(line) for line in state.files["running_log"].read_text().splitlines()]
     assert {"event": "types_compete", "step": 2} in events
+
+
+def test_worker_processes_read_the_objects_lazily_and_train(tmp_path):
+    """--workers 2: the training set is read item by item in two spawned worker processes
+    (its objects are not held in memory), and the run trains as with none."""
+    from mva_tutorial.train import finish_run, run_steps
+
+    cfg = TrainConfig.from_preset("tiny", pretrain_steps=2, steps=2, select=False,
+                                  val_every=1000, workers=2)
+    state = setup_run(cfg, tmp_path)
+    assert state.train_set.objects is None and state.joint_batches.loader.num_workers == 2
+    run_steps(state)
+    assert finish_run(state).exists()
+
+
+def test_a_lazy_dataset_gives_the_same_items():
+    from mva_tutorial.data import MVADataset
+
+    eager = MVADataset("val", 2, 1, config="tiny")
+    lazy = MVADataset("val", 2, 1, config="tiny", lazy=True)
+    assert lazy.objects is None and len(lazy) == len(eager)
+    a, b = eager[1], lazy[1]
+    assert a.keys() == b.keys()
+    for k, v in a.items():
+        assert torch.equal(v, b[k]) if isinstance(v, torch.Tensor) else v == b[k], k

@@ -31,6 +31,9 @@ class MVADataset(Dataset):
         root: a dataset folder (default: the cache folder of ``config``, built on first use).
         views: ``"first"`` (views 0..n_views-1, the default), ``"random"`` (a random subset in
             random order, for training) or an explicit sequence of view indices in 0-4.
+        lazy: read each object's file when the item is asked for, not all of them at once
+            (a ShapeNet-sized split does not fit in memory; DataLoader workers read in
+            parallel: ``train --workers N``).
 
     Items (torch tensors unless noted), with K = n_views, K' = n_novel:
         ``rgb (K, 3, H, W)`` float in [0, 1], ``mask (K, 1, H, W)`` bool, ``K (3, 3)``,
@@ -43,7 +46,8 @@ class MVADataset(Dataset):
     """
 
     def __init__(self, split: str, n_views: int = 4, n_novel: int = 5, config="small",
-                 root: str | os.PathLike | None = None, views="first", build: bool = True):
+                 root: str | os.PathLike | None = None, views="first", build: bool = True,
+                 lazy: bool = False):
         if split not in SPLITS:
             raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
         n_views = check_positive_int(n_views, "n_views", maximum=len(INPUT_VIEWS))
@@ -63,10 +67,10 @@ class MVADataset(Dataset):
         self.manifest = check_manifest_config(self.root, config)
         self.split, self.n_views, self.n_novel, self.views = split, n_views, n_novel, views
         self.entries = [e for e in self.manifest["objects"] if e["split"] == split]
-        self.objects = [load_object(self.root, e) for e in self.entries]
+        self.objects = None if lazy else [load_object(self.root, e) for e in self.entries]
 
     def __len__(self) -> int:
-        return len(self.objects)
+        return len(self.entries)
 
     def _view_ids(self) -> list[int]:
         if self.views == "first":
@@ -76,7 +80,8 @@ class MVADataset(Dataset):
         return list(self.views)
 
     def __getitem__(self, index: int) -> dict:
-        o = self.objects[index]
+        o = self.objects[index] if self.objects is not None else \
+            load_object(self.root, self.entries[index])
         ids = self._view_ids()
         novel = list(NOVEL_VIEWS[: self.n_novel])
 
