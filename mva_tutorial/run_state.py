@@ -235,6 +235,8 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
                          f"{cfg.pretrain_steps}")
     check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
     check_positive_int(cfg.workers, "workers (--workers)", minimum=0)
+    check_positive_int(cfg.batch_size, "batch_size (--batch-size)")
+    check_positive_int(cfg.val_every, "val_every (--val-every)")
     cfg = dataclasses.replace(cfg, data=str(parse_data(cfg.data)))  # ValueError: a bad --data
     cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
     model_kw = _model_options(cfg, spec)

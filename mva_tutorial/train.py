@@ -247,6 +247,9 @@ def main(argv=None) -> int:
                    help="DataLoader worker processes that read and batch the objects (default "
                         "0: in the training process, everything in memory; N > 0: each object "
                         "read from its file when drawn, batches pinned for a GPU)")
+    p.add_argument("--val-every", type=int, default=None,
+                   help="joint steps between validations, each followed by the resume file "
+                        "and the best state (default: the preset's; warm-up: 4x as many)")
     p.add_argument("--batch-size", type=int, default=None,
                    help="objects per step and process (default: the preset's)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
@@ -301,7 +304,8 @@ def main(argv=None) -> int:
 def _main(args) -> int:
     overrides = {k: v for k, v in (("steps", args.steps), ("pretrain_steps", args.pretrain_steps),
                                    ("uniform_types", args.uniform_types),
-                                   ("batch_size", args.batch_size)) if v is not None}
+                                   ("batch_size", args.batch_size),
+                                   ("val_every", args.val_every)) if v is not None}
     if args.train_views is not None:
         overrides["train_views"] = check_train_views(args.train_views)
     cfg = TrainConfig.from_preset(
