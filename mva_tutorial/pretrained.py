@@ -354,10 +354,9 @@ def check_out_folder(out: str | os.PathLike, method: str, resume: bool = False,
                      overwrite: bool = False) -> None:
     """``FileExistsError`` when ``out`` already holds a run of ``method`` (its checkpoint, log,
     resume or best-state file) and neither ``resume`` (continue it) nor ``overwrite`` (replace
-    it) is given: a new run never silently replaces a trained checkpoint or its log."""
-    if resume and overwrite:
-        raise ValueError("--resume continues the run in --out and --overwrite replaces it; "
-                         "give one of them")
+    it) is given: a new run never silently replaces a trained checkpoint or its log. Both
+    together continue a stopped ``--overwrite`` run from its own resume file
+    (:func:`overwrite_files`); the run it replaces stays whole until the end."""
     if resume or overwrite:
         return
     found = [p.name for p in run_files(out, method).values() if p.exists()]

@@ -159,16 +159,21 @@ RESUMABLE_CHANGES = ("steps",)
 
 
 def config_difference(saved: dict | None, now: dict,
-                      allowed: tuple[str, ...] = RESUMABLE_CHANGES) -> list[str]:
+                      allowed: tuple[str, ...] = RESUMABLE_CHANGES,
+                      defaults: dict | None = None) -> list[str]:
     """``"seed 0 -> 1"`` for every field of the run's config, ``allowed`` aside, that differs
     from the one the resume file was written with (empty when none, or when the file records
-    none).
+    none). A field the file does not record (it predates the field) counts as its value in
+    ``defaults``: the run that wrote it behaved as the default does.
 
     >>> config_difference({"seed": 0, "steps": 3}, {"seed": 1, "steps": 5})
     ['seed 0 -> 1']
+    >>> config_difference({"seed": 0}, {"seed": 0, "workers": 0}, defaults={"workers": 0})
+    []
     """
     if not saved:
         return []
+    saved = {**(defaults or {}), **saved}
     keys = sorted((set(saved) | set(now)) - set(allowed))
     return [f"{k} {saved.get(k)!r} -> {now.get(k)!r}" for k in keys
             if _plain(saved.get(k)) != _plain(now.get(k))]

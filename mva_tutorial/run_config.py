@@ -45,9 +45,9 @@ For the first ``round(uniform_types * pretrain_steps)`` warm-up steps, L_c and L
 ``P^g = 1 / G`` for every type, so all G coordinate heads learn at the same weight and none is
 given up early; then the probability head starts from zero (``P`` uniform) and the types
 compete on the objective L_c + w_s L_s as it stands (``experiments/type_schedule.py``
-measured it). The ``reduced`` preset uses it (``ours`` is trained with it; the one-type
-methods are unchanged by it); the ``tiny`` preset keeps the plain warm-up (``uniform_types =
-0``)."""
+measured it; 0.3 has the best validation audit of the schedules measured). The ``paper``
+preset uses it; ``reduced`` and ``tiny`` keep the plain warm-up (``uniform_types = 0``), the
+recipe of the shipped checkpoints."""
 
 MODEL_SIZES = ("default", "tiny", "paper")  # the sizes mva_tutorial.methods.model_config takes
 
@@ -147,8 +147,7 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
-                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items()),
-                      uniform_types=UNIFORM_TYPES),
+                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items())),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
                    batch_size=2, val_every=10, val_objects=8, lr=1e-3),
     # the paper's scale (section 4, appendix A2; what it does not give: DESIGN.md section 7):
@@ -275,9 +274,9 @@ def uniform_type_steps(cfg: TrainConfig) -> int:
     """The warm-up steps of ``cfg`` with the type probabilities held uniform: the first
     ``round(cfg.uniform_types * cfg.pretrain_steps)``.
 
-    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))  # 30 % of 5,000 warm-up steps
+    >>> uniform_type_steps(TrainConfig.from_preset("reduced", uniform_types=UNIFORM_TYPES))
     1500
-    >>> uniform_type_steps(TrainConfig.from_preset("tiny"))  # the tiny preset's plain warm-up
+    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))  # the preset's plain warm-up
     0
     """
     return int(round(check_fraction(cfg.uniform_types, "uniform_types") * cfg.pretrain_steps))

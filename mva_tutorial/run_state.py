@@ -295,7 +295,8 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     seconds_before, extra = 0.0, {}
     if resume and last.exists():
         extra = resume_extra(last)
-        changed = config_difference(extra.get("train_config"), dataclasses.asdict(cfg))
+        changed = config_difference(extra.get("train_config"), dataclasses.asdict(cfg),
+                                    defaults=dataclasses.asdict(TrainConfig()))
         if changed:
             raise ValueError(f"--resume: {last} was written by a run with another config "
                              f"({'; '.join(changed)}); resume with the same options, or start "
@@ -305,7 +306,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         if "rng" not in extra:  # an older resume file: fresh draws, not the first steps' again
             gen.manual_seed(cfg.seed + step)
             torch.manual_seed(cfg.seed + step)
-        if rank == 0 and not log_path.exists() and files["log"].exists():
+        if rank == 0 and not log_path.exists() and files["log"].exists() and not overwrite:
             shutil.copyfile(files["log"], log_path)  # continue the finished run's log
     elif rank == 0 and log_path.exists():
         log_path.unlink()  # an unfinished log of an earlier --overwrite run

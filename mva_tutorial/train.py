@@ -265,9 +265,9 @@ def main(argv=None) -> int:
                         "package's variant that trains for every view count)")
     p.add_argument("--uniform-types", type=float, default=None, metavar="F",
                    help="share of the warm-up with the type probabilities held uniform, "
-                        "before the types compete: the type schedule (default: the preset's, "
-                        "0.3 for reduced, run_config.UNIFORM_TYPES; 0 for tiny); 0 is the plain "
-                        "warm-up")
+                        "before the types compete: the type schedule, 0.3 "
+                        "(run_config.UNIFORM_TYPES; the paper preset's default); default: the "
+                        "preset's, 0 for reduced and tiny, the plain warm-up")
     p.add_argument("--data", default="procedural",
                    help="the objects: procedural (default, the package's 13 categories) or "
                         "shapenet:PATH[:SYNSETS], a ShapeNetCore v1 or v2 tree, rendered once "

@@ -144,8 +144,7 @@ def test_run_files_and_the_out_folder_check(tmp_path):
     with pytest.raises(FileExistsError, match="dnp_log.jsonl.*--resume"):
         check_out_folder(tmp_path, "dnp")
     check_out_folder(tmp_path, "dnp", overwrite=True)
-    with pytest.raises(ValueError, match="give one of them"):
-        check_out_folder(tmp_path, "dnp", resume=True, overwrite=True)
+    check_out_folder(tmp_path, "dnp", resume=True, overwrite=True)  # continues an --overwrite run
 
 
 def test_a_resume_file_round_trips_and_refuses_another_config(tmp_path):

@@ -153,3 +153,13 @@ def test_a_killed_overwrite_leaves_the_old_resume_files(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert {n: p.read_bytes() for n, p in files.items() if p.exists()} == before
+    # --overwrite --resume continues the stopped overwrite run, then replaces the old one
+    if new_last.exists():
+        code = RUN.replace("resume=sys.argv[2] == \"resume\"", "overwrite=True, resume=True")
+        done = subprocess.run([sys.executable, "-c", code, str(tmp_path / "run"), "x", "0"],
+                              env=env, capture_output=True, text=True, timeout=900)
+        assert done.returncode == 0, done.stderr[-2000:]
+        assert not new_last.exists() and not (tmp_path / "run" /
+                                              "ours.overwrite_log.running.jsonl").exists()
+        log = (tmp_path / "run" / "ours_log.jsonl").read_text()
+        assert '"event": "resume"' in log and log.encode() != before["ours_log.jsonl"]

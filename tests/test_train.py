@@ -303,8 +303,6 @@ def test_a_new_run_never_replaces_a_finished_one(tiny_run, tmp_path, capsys):
     assert main(["--config", "tiny", "--steps", "1", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "already holds" in err and "Traceback" not in err
-    with pytest.raises(ValueError, match="give one of them"):
-        train(_cfg(steps=1), tmp_path, resume=True, overwrite=True)
 
 
 def test_overwrite_keeps_the_old_run_until_the_new_checkpoint(tiny_run, tmp_path, monkeypatch):

@@ -105,8 +105,9 @@ def test_the_schedule_changes_nothing_for_a_single_type_or_a_baseline(tmp_path, 
 
 def test_uniform_type_steps_and_its_checks(tmp_path):
     assert uniform_type_steps(TrainConfig.from_preset("tiny", uniform_types=0.6)) == 6
-    assert uniform_type_steps(TrainConfig.from_preset("reduced")) == 1500  # UNIFORM_TYPES 0.3
-    assert uniform_type_steps(TrainConfig.from_preset("tiny")) == 0  # tiny: the plain warm-up
+    assert uniform_type_steps(TrainConfig.from_preset("reduced")) == 0  # the plain warm-up
+    assert uniform_type_steps(TrainConfig.from_preset("tiny")) == 0
+    assert TrainConfig.from_preset("paper").uniform_types == 0.3  # UNIFORM_TYPES
     assert uniform_type_steps(TrainConfig(pretrain_steps=7, uniform_types=0.5)) == 4
     with pytest.raises(ValueError, match=r"uniform_types must be a number in \[0, 1\]"):
         uniform_type_steps(TrainConfig(pretrain_steps=7, uniform_types=1.5))
