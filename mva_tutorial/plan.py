@@ -20,7 +20,6 @@ the same preset at batch 1.
 
 from __future__ import annotations
 
-import math
 import statistics
 import tempfile
 import time
@@ -28,7 +27,7 @@ import time
 import torch
 
 from .run_config import TrainConfig
-from .run_state import first_views, to_device
+from .run_state import first_views, steps_per_epoch, to_device
 
 BYTES_PER_PARAMETER = 16  # fp32 weight, gradient and Adam's two moments
 
@@ -74,6 +73,7 @@ def plan_run(cfg: TrainConfig, device: str = "cpu", timed_steps: int = 3,
 
     with tempfile.TemporaryDirectory() as tmp:
         state = setup_run(cfg, tmp)
+        cfg = state.cfg  # its step counts, when the preset counts epochs
         model = state.model
         params = tuple(model.parameters())
         n_params = sum(p.numel() for p in params)
@@ -95,7 +95,7 @@ def plan_run(cfg: TrainConfig, device: str = "cpu", timed_steps: int = 3,
                     times.append(time.perf_counter() - t0)
             seconds[stage] = statistics.median(times)
         n_train = len(state.train_set)
-    per_epoch = math.ceil(n_train / (cfg.batch_size * world))
+    per_epoch = steps_per_epoch(n_train, cfg.batch_size, world)
     total = state.n_warm + cfg.steps
     return {
         "method": cfg.method, "config": cfg.config, "device": str(state.dev),
@@ -106,6 +106,9 @@ def plan_run(cfg: TrainConfig, device: str = "cpu", timed_steps: int = 3,
         "batch_size": cfg.batch_size, "processes": world,
         "batch_bytes": n_params * BYTES_PER_PARAMETER + cfg.batch_size * sample,
         "train_objects": n_train, "steps_per_epoch": per_epoch,
+        "steps_per_epoch_by_processes": {n: n_train // (cfg.batch_size * n)
+                                         for n in (1, 2, 4, 8, 16)
+                                         if n_train // (cfg.batch_size * n) > 0},
         "warmup_steps": state.n_warm, "joint_steps": cfg.steps,
         "epochs": total / per_epoch, "seconds_per_step": seconds,
         "estimated_hours": sum(seconds.get(s, 0.0) * n for s, n in
@@ -130,6 +133,7 @@ def measure_step_memory(cfg: TrainConfig) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         state = setup_run(cfg, tmp)
+        cfg = state.cfg  # its step counts, when the preset counts epochs
         train_step(state, False)
         before = status("VmRSS")
         with open("/proc/self/clear_refs", "w") as f:
@@ -163,6 +167,9 @@ def format_plan(plan: dict) -> str:
         f"  steps per epoch       {plan['steps_per_epoch']} ({plan['train_objects']} objects, "
         f"{plan['processes']} process(es)); {plan['warmup_steps']} warm-up + "
         f"{plan['joint_steps']} joint steps = {plan['epochs']:.1f} epochs",
+        "  on N processes        " + ", ".join(
+            f"{n}: {s} steps an epoch" for n, s in plan["steps_per_epoch_by_processes"].items())
+        + " (torchrun: the batch is per process)",
         f"  seconds a step        {timing} (measured here)",
         f"  the run               about {_duration(plan['estimated_hours'])} at these speeds",
     ])

@@ -235,7 +235,8 @@ class TrainConfig:
     weights: dict | None = None  # loss term -> weight; None: the method's defaults
     types: tuple[str, ...] | None = None  # symmetry types f_theta predicts; None: the method's
     uniform_types: float = 0.0  # share of the warm-up with P held uniform (UNIFORM_TYPES)
-    epochs: tuple[float, float] | None = None  # (warm-up, joint) epochs: steps from the data
+    epochs: tuple[float | None, float | None] | None = None  # (warm-up, joint) epochs: steps
+    # from the training set's size at the start of the run; None for a stage: its steps field
     precision: str = "fp32"  # fp32, bf16, fp16 or auto (mva_tutorial.mixed_precision)
     data: str = "procedural"  # or shapenet:PATH[:SYNSETS] (mva_tutorial.data.sources)
     workers: int = 0  # DataLoader worker processes (0: batches built in the training process)
@@ -265,8 +266,12 @@ class TrainConfig:
                       batch_size=p.batch_size, lr=p.lr, val_every=p.val_every,
                       val_objects=p.val_objects, uniform_types=p.uniform_types,
                       epochs=p.epochs)
-        if "steps" in overrides or "pretrain_steps" in overrides:
-            fields["epochs"] = None  # step counts given: they win over the preset's epochs
+        if p.epochs is not None:  # a stage whose steps are given is not counted in epochs
+            warm, joint = p.epochs
+            fields["epochs"] = (None if "pretrain_steps" in overrides else warm,
+                                None if "steps" in overrides else joint)
+            if fields["epochs"] == (None, None):
+                fields["epochs"] = None
         return cls(**{**fields, **overrides})
 
 

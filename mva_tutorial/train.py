@@ -291,6 +291,8 @@ def main(argv=None) -> int:
                    help="print what the run needs (parameters, memory of a sample and of a "
                         "batch, steps per epoch, measured seconds a step) and train nothing "
                         "(mva_tutorial.plan)")
+    p.add_argument("--plan-steps", type=int, default=3,
+                   help="steps of each stage --plan times, after one untimed (default 3)")
     p.add_argument("--dump-params", action="store_true", help=argparse.SUPPRESS)
     add_quiet_argument(p)
     args = p.parse_args(argv)
@@ -316,7 +318,7 @@ def _main(args) -> int:
     if args.plan:
         from .plan import format_plan, plan_run
 
-        print(format_plan(plan_run(cfg, args.device)))
+        print(format_plan(plan_run(cfg, args.device, timed_steps=args.plan_steps)))
         return 0
     train(cfg, args.out, args.device, args.resume, args.dump_params, args.overwrite)
     return 0

@@ -50,7 +50,7 @@ def test_the_plan_prints_every_figure():
     from mva_tutorial.methods import build_model
 
     assert p["parameters"] == sum(x.numel() for x in build_model("ours", "tiny").parameters())
-    assert p["steps_per_epoch"] == -(-p["train_objects"] // 2)  # the tiny preset's batch of 2
+    assert p["steps_per_epoch"] == p["train_objects"] // 2  # the tiny preset's batch of 2
     assert set(p["seconds_per_step"]) == {"warm-up", "joint"}
     assert p["batch_bytes"] == p["model_state_bytes"] + 2 * p["sample_bytes"]
     text = plan.format_plan(p)

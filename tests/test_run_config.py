@@ -139,3 +139,19 @@ def test_presets_are_hashable_and_carry_the_equal_budgets():
     assert {m: PRESETS["reduced"].steps_of(m) for m in BUDGET_STEPS} == dict(BUDGET_STEPS)
     assert PRESETS["reduced"].steps_of("ours") == (PRESETS["reduced"].pretrain_steps,
                                                    PRESETS["reduced"].steps)
+
+
+def test_the_paper_preset_counts_epochs_unless_steps_are_given():
+    from mva_tutorial.run_state import steps_from_epochs, steps_per_epoch
+
+    cfg = TrainConfig.from_preset("paper")
+    assert cfg.epochs == (2.0, 12.0) and cfg.batch_size == 8
+    run = steps_from_epochs(cfg, 1000)
+    assert (run.pretrain_steps, run.steps) == (250, 1500)
+    only_joint = steps_from_epochs(TrainConfig.from_preset("paper", steps=2), 1000)
+    assert (only_joint.pretrain_steps, only_joint.steps) == (250, 2)
+    both = TrainConfig.from_preset("paper", steps=2, pretrain_steps=3)
+    assert both.epochs is None and steps_from_epochs(both, 1000).steps == 2
+    assert steps_from_epochs(cfg, 1000, world=4).steps == 12 * (1000 // 32)
+    with pytest.raises(ValueError, match="fewer than one batch of 8"):
+        steps_per_epoch(7, 8)

@@ -50,7 +50,9 @@ def test_both_layouts_are_recognised_and_anything_else_is_named(tmp_path):
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory):
-    return write_shapenet_tree(tmp_path_factory.mktemp("shapenet") / "ShapeNetCore.v2", 5)
+    # 6 models a synset: 4 train, 1 val, 1 test each, so 8 training objects: one batch of the
+    # paper preset
+    return write_shapenet_tree(tmp_path_factory.mktemp("shapenet") / "ShapeNetCore.v2", 6)
 
 
 def test_the_tree_builds_once_with_the_papers_splits(tree, tmp_path, monkeypatch):
@@ -59,7 +61,7 @@ def test_the_tree_builds_once_with_the_papers_splits(tree, tmp_path, monkeypatch
     manifest = load_manifest(root)
     by_split = {s: [o for o in manifest["objects"] if o["split"] == s]
                 for s in ("train", "val", "test")}
-    assert {s: len(v) for s, v in by_split.items()} == {"train": 6, "val": 2, "test": 2}
+    assert {s: len(v) for s, v in by_split.items()} == {"train": 8, "val": 2, "test": 2}
     assert {o["category"] for o in manifest["objects"]} == set(SYNSETS.values())
     assert prepare_data(f"shapenet:{tree}", "tiny") == root  # cached: not rendered again
     one = prepare_data(f"shapenet:{tree}:03001627", "tiny")
@@ -116,21 +118,25 @@ def _run_group(cmd, env, timeout):
 
 @pytest.mark.slow
 def test_the_paper_preset_trains_and_evaluates_on_a_shapenet_tree(tree, tmp_path):
-    """The ``paper`` preset (224 x 224, 56 x 56 rays of 64 samples) at batch 1 on the fixture:
-    two warm-up and two joint steps, one evaluation, then two steps under torchrun with two
-    gloo processes."""
+    """The ``paper`` preset (224 x 224, 56 x 56 rays of 64 samples) on the fixture:
+    ``train --data shapenet:FIXTURE --config paper --steps 2`` (its batch of 8, the warm-up
+    counted in epochs: 2 epochs of one batch), one evaluation, then two steps at batch 1 under
+    torchrun with two gloo processes."""
     cache = tmp_path / "cache"
     data = f"shapenet:{tree}"
     env = {**os.environ, "MVA_TUTORIAL_CACHE": str(cache), "PYOPENGL_PLATFORM": "egl",
            "OMP_NUM_THREADS": "1"}
-    common = ["--config", "paper", "--data", data, "--batch-size", "1", "--steps", "2",
-              "--pretrain-steps", "2", "--quiet"]
     runs = tmp_path / "runs"
-    trained = _run_group([sys.executable, "-m", "mva_tutorial", "train", *common, "--out",
-                          str(runs)], env, 1500)
+    trained = _run_group([sys.executable, "-m", "mva_tutorial", "train", "--data", data,
+                          "--config", "paper", "--steps", "2", "--quiet", "--out", str(runs)],
+                         env, 1500)
     assert trained.returncode == 0, trained.stderr[-3000:]
     log = [json.loads(line) for line in (runs / "ours_log.jsonl").read_text().splitlines()]
-    assert log[0]["config"]["config"] == "paper" and log[0]["config"]["batch_size"] == 1
+    start = log[0]["config"]
+    assert start["config"] == "paper" and start["batch_size"] == 8
+    assert (start["pretrain_steps"], start["steps"]) == (2, 2)  # 2 epochs of 1 batch; --steps
+    common = ["--config", "paper", "--data", data, "--batch-size", "1", "--steps", "2",
+              "--pretrain-steps", "2", "--quiet"]
     from mva_tutorial.pretrained import load_checkpoint
 
     model, _ = load_checkpoint(runs / "ours.pt")
