@@ -3,7 +3,8 @@
 Every job that runs for more than a few seconds (training, evaluation, the dataset build, the
 book, grading a class) shows a tqdm bar. ``--quiet`` on any of the commands turns them all
 off, here and in the worker processes they start, through tqdm's own environment switch
-``TQDM_DISABLE=1`` (which also works without the option).
+``TQDM_DISABLE=1`` (which also works without the option). tqdm reads that variable once, when
+it is imported, so every bar of the package asks :func:`progress_on` when it is made.
 
 >>> import argparse
 >>> p = argparse.ArgumentParser()

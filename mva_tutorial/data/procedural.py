@@ -29,6 +29,7 @@ import numpy as np
 
 from .. import camera, voxels
 from .._validate import atomic_write
+from ..progress import progress_on
 from ..shapes import make_shape
 from . import config as data_config
 from .config import DatasetConfig, dataset_root, get_config, object_seed, split_counts
@@ -120,12 +121,13 @@ def run_jobs(fn, jobs, workers: int, desc: str, on_result=None) -> list[dict]:
         return out
 
     if workers <= 1:
-        return done(fn(j) for j in tqdm(jobs, desc=desc))
+        return done(fn(j) for j in tqdm(jobs, desc=desc, disable=not progress_on()))
     import multiprocessing as mp
 
     with mp.get_context("spawn").Pool(workers, initializer=_die_with_parent,
                                       initargs=(os.getpid(),)) as pool:
-        return done(tqdm(pool.imap(fn, jobs, chunksize=2), total=len(jobs), desc=desc))
+        return done(tqdm(pool.imap(fn, jobs, chunksize=2), total=len(jobs), desc=desc,
+                         disable=not progress_on()))
 
 
 @dataclasses.dataclass
