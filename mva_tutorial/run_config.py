@@ -51,10 +51,16 @@ recipe of the shipped checkpoints."""
 
 MODEL_SIZES = ("default", "tiny", "paper")  # the sizes mva_tutorial.methods.model_config takes
 
-PAPER_SCALE = {"image_size": 224, "ray_grid": 56, "depth_samples": 64, "resolution": 32}
-"""The model fields of the ``paper`` size: the paper's 224 x 224 inputs and renders, its
-renderer's 56 x 56 rays of 64 depth samples, its 32^3 grid (section 4, appendix A2); every
-other field is the ``default`` size's (the paper gives no widths: DESIGN.md section 7)."""
+PAPER_SCALE = {"image_size": DATASET_CONFIGS["paper"].image_size,
+               "resolution": DATASET_CONFIGS["paper"].grid, "ray_grid": 56, "depth_samples": 64}
+"""The model fields of the ``paper`` size: the paper's 224 x 224 inputs and renders and its
+32^3 grid, taken from the ``paper`` dataset config (one place for both), its renderer's 56 x 56
+rays of 64 depth samples (section 4, appendix A2); every other field is the ``default``
+size's (the paper gives no widths: DESIGN.md section 7).
+
+>>> PAPER_SCALE["image_size"], PAPER_SCALE["resolution"]
+(224, 32)
+"""
 
 
 def check_fraction(value, name: str) -> float:

@@ -80,6 +80,17 @@ def first_views(batch: dict, k: int) -> dict:
     return {n: v[:, :k] if n in keys else v for n, v in batch.items()}
 
 
+def check_model_fits_data(model_config, dataset_config) -> None:
+    """``ValueError`` when the model's image size or grid is not the dataset's: caught before
+    the first step, not at the evaluation."""
+    pairs = (("image_size", dataset_config.image_size), ("resolution", dataset_config.grid))
+    wrong = [f"{name} {getattr(model_config, name)} (the data's {value})" for name, value in pairs
+             if getattr(model_config, name) != value]
+    if wrong:
+        raise ValueError(f"the model does not fit the {dataset_config.name} data: "
+                         f"{', '.join(wrong)}; use a preset whose model and data agree")
+
+
 def steps_per_epoch(n_train: int, batch_size: int, world: int = 1) -> int:
     """Whole batches in one pass over ``n_train`` objects on ``world`` processes (the last,
     incomplete batch is dropped); ``ValueError`` when not even one fits.
@@ -291,6 +302,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
 
     torch.manual_seed(cfg.seed)  # identical initial weights on every rank
     model = build_model(cfg.method, run.model, **model_kw).to(dev)
+    check_model_fits_data(model.config, data.get_config(run.dataset))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_schedule(cfg.steps))
     warm = warmup_loss(cfg.method, model) if cfg.pretrain_steps > 0 else None

@@ -67,3 +67,15 @@ def test_a_lazy_dataset_gives_the_same_items():
     assert a.keys() == b.keys()
     for k, v in a.items():
         assert torch.equal(v, b[k]) if isinstance(v, torch.Tensor) else v == b[k], k
+
+
+def test_a_model_that_does_not_fit_the_data_is_refused_before_training():
+    import pytest
+
+    from mva_tutorial.data import get_config
+    from mva_tutorial.methods import model_config
+    from mva_tutorial.run_state import check_model_fits_data
+
+    check_model_fits_data(model_config("ours", "paper"), get_config("paper"))
+    with pytest.raises(ValueError, match=r"image_size 64 \(the data's 32\), resolution 32"):
+        check_model_fits_data(model_config("ours", "default"), get_config("tiny"))
