@@ -40,7 +40,10 @@ def test_status_names_the_renderer_datasets_and_checkpoints(capsys):
 def test_reproduce_runs_its_three_stages_and_writes_the_summary(tmp_path, monkeypatch, capsys):
     tiny_root = data.ensure_dataset("tiny")
     calls = []
-    monkeypatch.setattr(data, "ensure_dataset", lambda name: calls.append(name) or tiny_root)
+    from mva_tutorial.data import sources
+
+    monkeypatch.setattr(sources, "prepare_data",
+                        lambda source, name, **kw: calls.append(name) or tiny_root)
 
     def fake_tables(out_dir, train=False, **kw):
         calls.append(("tables", str(out_dir), train, kw))
@@ -51,7 +54,7 @@ def test_reproduce_runs_its_three_stages_and_writes_the_summary(tmp_path, monkey
     assert M.main(["reproduce", "--out", str(out)]) == 0
     assert calls == ["small", ("tables", str(out), False,
                                {"config": "reduced", "train_config": "reduced",
-                                "checkpoints": None})]
+                                "checkpoints": None, "data": "procedural"})]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["objects"] == len(data.load_manifest(tiny_root)["objects"])
     assert summary["evaluated"] == {"evaluated": ["ours"], "mean_iou": {"ours": {"4": 0.5}}}
@@ -85,13 +88,17 @@ def test_reproduce_without_any_checkpoint_exits_non_zero(tmp_path, monkeypatch, 
 def test_reproduce_config_names_the_preset_and_its_data(tmp_path, monkeypatch, capsys):
     tiny_root = data.ensure_dataset("tiny")
     calls = []
-    monkeypatch.setattr(data, "ensure_dataset", lambda name: calls.append(name) or tiny_root)
+    from mva_tutorial.data import sources
+
+    monkeypatch.setattr(sources, "prepare_data",
+                        lambda source, name, **kw: calls.append(name) or tiny_root)
     monkeypatch.setattr(evaluate, "reproduce_tables",
                         lambda out_dir, train=False, **kw: calls.append(kw) or
                         {"evaluated": ["ours"]})
     out = str(tmp_path / "r")
     assert M.main(["reproduce", "--out", out, "--config", "tiny", "--checkpoints", "ck"]) == 0
-    assert calls == ["tiny", {"config": "tiny", "train_config": "tiny", "checkpoints": "ck"}]
+    assert calls == ["tiny", {"config": "tiny", "train_config": "tiny", "checkpoints": "ck",
+                              "data": "procedural"}]
     calls.clear()
     assert M.main(["reproduce", "--out", out, "--config", "small"]) == 0  # the alias
     assert calls[0] == "small" and calls[1]["train_config"] == "reduced"
