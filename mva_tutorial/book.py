@@ -101,11 +101,11 @@ def _package_digest() -> str:
     return h.hexdigest()
 
 
-def cache_key(path: str | Path) -> str:
-    """The key of a notebook's run: its bytes and :func:`_package_digest`. Either changing
-    means the notebook runs again."""
+def cache_key(path: str | Path, package: str | None = None) -> str:
+    """The key of a notebook's run: its bytes and ``package`` (:func:`_package_digest`,
+    computed here when not given). Either changing means the notebook runs again."""
     h = hashlib.sha256(Path(path).read_bytes())
-    h.update(_package_digest().encode())
+    h.update((package or _package_digest()).encode())
     return h.hexdigest()[:24]
 
 
@@ -144,13 +144,15 @@ def execute_notebook(path: Path, timeout: int = 1800, kernel_name: str = "python
     return nb, time.monotonic() - t0, error
 
 
-def cached_run(path: Path, rerun: bool = False, timeout: int = 1800, progress: bool = True):
+def cached_run(path: Path, rerun: bool = False, timeout: int = 1800, progress: bool = True,
+               package: str | None = None):
     """``(nb, seconds, error, cached)``: the notebook's run from the cache when its key
-    (:func:`cache_key`) is there, else a fresh run, kept in the cache when it ran clean."""
+    (:func:`cache_key`; ``package``, the build's one :func:`_package_digest`) is there, else a
+    fresh run, kept in the cache when it ran clean."""
     import nbformat
 
     folder = book_cache_dir()
-    key = cache_key(path)
+    key = cache_key(path, package)
     nb_file, meta_file = folder / f"{path.stem}-{key}.ipynb", folder / f"{path.stem}-{key}.json"
     if not rerun and nb_file.exists() and meta_file.exists():
         try:
@@ -182,9 +184,10 @@ def build(out: str | Path, notebooks: str | None = None, timeout: int = 1800,
     out.mkdir(parents=True, exist_ok=True)
     paths = select_notebooks(notebooks, source)
     book_pages.copy_static(out)
+    package = _package_digest()  # once a build: the source and checkpoints are hashed once
     runs, pages = [], []
     for path in paths:
-        nb, seconds, error, cached = cached_run(path, rerun, timeout, progress)
+        nb, seconds, error, cached = cached_run(path, rerun, timeout, progress, package)
         title = _title(nb) or path.stem
         pages.append(Page(path.stem, title, summary(nbformat.read(path, as_version=4)),
                           seconds, error, cached))

@@ -78,7 +78,7 @@ def plan_run(cfg: TrainConfig, device: str = "cpu", timed_steps: int = 3,
         params = tuple(model.parameters())
         n_params = sum(p.numel() for p in params)
         one = to_device(first_views(next(state.joint_batches), state.views[1]), state.dev)
-        one = {k: v[:1] if isinstance(v, torch.Tensor) else v[:1] for k, v in one.items()}
+        one = {k: v[:1] for k, v in one.items()}  # tensors and the lists of names alike
         _, act = saved_tensor_bytes(lambda: state.stages(one, warmup=False), exclude=params)
         sample = act + _batch_bytes(one)
         seconds = {}

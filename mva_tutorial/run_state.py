@@ -287,11 +287,12 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
 
-    if rank == 0:  # build the data once, before the other ranks read it
-        prepare_data(cfg.data, run.dataset, splits=("train", "val"))
+    # rank 0 builds the data once; the other ranks find it built after the barrier
+    root = prepare_data(cfg.data, run.dataset, splits=("train", "val")) if rank == 0 else None
     if world > 1:
         dist.barrier()
-    root = prepare_data(cfg.data, run.dataset, splits=("train", "val"))  # built: its folder
+    if root is None:
+        root = prepare_data(cfg.data, run.dataset, splits=("train", "val"))
     train_set = data.MVADataset("train", hi, cfg.n_novel, config=run.dataset, root=root,
                                 views="random", build=False,  # every view, in random order
                                 lazy=cfg.workers > 0)  # workers read the files themselves
