@@ -4,9 +4,11 @@
 
 For the preset at batch 1: the plan's figure (the model state, 16 bytes a parameter, plus one
 sample's saved activations and inputs, :func:`mva_tutorial.plan.plan_run`) and the measured
-peak of the second joint step in a process of its own (the resident set's high-water mark
-over the step minus the resident set before it, :func:`mva_tutorial.plan.measure_step_memory`),
-and their ratio. Prints the CPU capability and the load.
+memory of a joint step in a process of its own (:func:`mva_tutorial.plan.measure_step_memory`:
+the weights plus the peak of torch's allocations over the first step, the figure
+``tests/test_plan.py`` checks, and the resident set's rise over the second step, which adds
+the C library's and the libraries' own memory), and their ratios to the plan. Prints the CPU
+capability and the load.
 """
 
 from __future__ import annotations
@@ -37,12 +39,14 @@ def main() -> None:
             "print(json.dumps(measure_step_memory(cfg)))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip().splitlines()[-1]
-    measured = json.loads(out)["step"]
+    measured = json.loads(out)
     planned = plan_run(cfg, timed_steps=0)["batch_bytes"]
+    mib = 2 ** 20
     print(f"cpu {torch.backends.cpu.get_cpu_capability()}  load {os.getloadavg()[0]:.2f}  "
           f"{args.method} --config {args.config} at batch 1")
-    print(f"planned {planned / 2 ** 20:.1f} MiB  measured step peak {measured / 2 ** 20:.1f} MiB  "
-          f"measured / planned {measured / planned:.2f}")
+    print(f"planned {planned / mib:.1f} MiB  measured: tensors {measured['step'] / mib:.1f} MiB "
+          f"({measured['step'] / planned:.2f} of the plan), resident set "
+          f"{measured['rss_step'] / mib:.1f} MiB ({measured['rss_step'] / planned:.2f})")
 
 
 if __name__ == "__main__":

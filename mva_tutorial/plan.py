@@ -14,8 +14,8 @@ Prints, for the run the options describe:
 - on the device at hand, the **measured seconds a step** of each stage (the median of a few
   real steps of the training loop, after one untimed).
 
-``tests/test_plan.py`` checks the memory figure against the measured peak of one CPU step of
-the same preset at batch 1.
+``tests/test_plan.py`` checks the memory figure against the measured peak of torch's tensor
+allocations over one CPU step of the same preset at batch 1 (:func:`measure_step_memory`).
 """
 
 from __future__ import annotations
@@ -116,12 +116,40 @@ def plan_run(cfg: TrainConfig, device: str = "cpu", timed_steps: int = 3,
     }
 
 
+def allocation_peak(fn) -> tuple[object, int]:
+    """``(fn(), bytes)``: the largest amount by which the bytes torch's CPU allocator holds
+    for tensors rose above their level at the call while ``fn`` ran, from the profiler's
+    memory events (each allocation and free, in time order). The allocator's own caching,
+    the C library's arenas and the libraries' workspaces outside torch are not in it.
+
+    >>> _, n = allocation_peak(lambda: torch.ones(1000).cumsum(0))  # two 4000-byte tensors
+    >>> n
+    8000
+    """
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
+        out = fn()
+    events = sorted((e.start_ns(), e.nbytes()) for e in prof.profiler.kineto_results.events()
+                    if e.name() == "[memory]" and e.device_type() == torch.autograd.DeviceType.CPU)
+    level = peak = 0
+    for _, nbytes in events:
+        level += nbytes
+        peak = max(peak, level)
+    return out, peak
+
+
 def measure_step_memory(cfg: TrainConfig) -> dict:
-    """The measured peak of one joint step of ``cfg`` on the CPU, in this process (Linux): the
-    resident set's high-water mark over the step, reset just before it
-    (``/proc/self/clear_refs``), minus the resident set before it. The second step is the one
-    measured (the first allocates Adam's moments and the libraries' caches once). Returns
-    ``{"before", "peak", "step"}`` in bytes."""
+    """The measured memory of a joint step of ``cfg`` on the CPU, in this process, as
+    ``{"step", "rss_step"}`` in bytes.
+
+    ``step``: the model's weights plus the peak of torch's tensor allocations over the
+    **first** joint step of a fresh run (:func:`allocation_peak`): the batch, the saved
+    activations, the gradients, Adam's two moments and the step's temporaries, the figure
+    the plan's batch estimate stands for. ``rss_step`` (Linux): the resident set's
+    high-water mark over the second step, reset just before it (``/proc/self/clear_refs``),
+    minus the resident set before it; it adds the C library's arenas and the libraries'
+    workspaces, which differ from one CPU and allocator to another."""
     import re
 
     from .run_state import setup_run
@@ -133,14 +161,14 @@ def measure_step_memory(cfg: TrainConfig) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         state = setup_run(cfg, tmp)
-        cfg = state.cfg  # its step counts, when the preset counts epochs
-        train_step(state, False)
+        weights = sum(p.numel() * p.element_size() for p in state.model.parameters())
+        _, first = allocation_peak(lambda: train_step(state, False))
         before = status("VmRSS")
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")  # reset VmHWM to the current resident set
         train_step(state, False)
-        peak = status("VmHWM")
-    return {"before": before, "peak": peak, "step": peak - before}
+        rss_step = status("VmHWM") - before
+    return {"step": weights + first, "rss_step": rss_step}
 
 
 def _mib(n: float) -> str:

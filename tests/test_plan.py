@@ -14,7 +14,7 @@ from mva_tutorial import plan
 from mva_tutorial.run_config import TrainConfig
 
 REPO = Path(__file__).resolve().parents[1]
-FACTOR = 2.5  # the stated agreement: measured / planned within [1 / FACTOR, FACTOR]
+FACTOR = 1.5  # the stated agreement: measured / planned within [1 / FACTOR, FACTOR]
 
 
 def test_saved_tensor_bytes_counts_each_storage_once_and_skips_parameters():
@@ -30,8 +30,11 @@ def test_saved_tensor_bytes_counts_each_storage_once_and_skips_parameters():
 
 
 def test_the_planned_memory_of_a_step_matches_the_measured_peak(tmp_path):
-    """One joint step of the tiny preset at batch 1, measured in a process of its own, against
-    the plan's batch-1 figure (the model state and one sample)."""
+    """One joint step of the tiny preset at batch 1, measured in a process of its own (the
+    weights plus the peak of torch's allocations over the step), against the plan's batch-1
+    figure (the model state and one sample). The resident set is not what is checked: its
+    rise over a step adds the C library's arenas and the libraries' workspaces, from 1.6 to
+    3 times the plan at this size depending on the CPU (docs/performance.md)."""
     code = ("import json; from mva_tutorial.plan import measure_step_memory; "
             "from mva_tutorial.run_config import TrainConfig; "
             "print(json.dumps(measure_step_memory(TrainConfig.from_preset('tiny', batch_size=1, "
@@ -43,6 +46,15 @@ def test_the_planned_memory_of_a_step_matches_the_measured_peak(tmp_path):
     planned = plan.plan_run(TrainConfig.from_preset("tiny", batch_size=1), timed_steps=0)
     ratio = measured / planned["batch_bytes"]
     assert 1 / FACTOR <= ratio <= FACTOR, (measured, planned["batch_bytes"], ratio)
+
+
+def test_allocation_peak_sees_a_temporary_freed_inside_the_call():
+    def fn():
+        big = torch.ones(10_000)  # 40,000 bytes, freed before the call returns
+        return float(big.sum())
+
+    _, n = plan.allocation_peak(fn)
+    assert 40_000 <= n < 50_000
 
 
 def test_the_plan_prints_every_figure():
