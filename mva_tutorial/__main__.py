@@ -104,9 +104,9 @@ def reproduce(out: str = "results", train: bool = False, config: str = "reduced"
     retrains them at the preset ``config`` first. Returns the exit status."""
     import tempfile
 
-    from ._validate import atomic_write_text
     from .data import load_manifest
     from .data.sources import parse_data, prepare_data
+    from .files import atomic_write_text
 
     source = parse_data(data)  # ValueError for a malformed --data
     if train and source.kind != "procedural":

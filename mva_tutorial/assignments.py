@@ -39,7 +39,7 @@ from pathlib import Path
 
 import nbformat
 
-from ._validate import atomic_write_text
+from .files import atomic_write_text
 from .markers import (
     BEGIN,
     BEGIN_HIDDEN,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._validate import atomic_write
+from .files import atomic_write
 
 
 def read_binvox(path) -> tuple[np.ndarray, np.ndarray, float]:

@@ -34,7 +34,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ._validate import atomic_write_text
+from .files import atomic_write_text
 from .notebook_files import select_notebooks
 from .paths import PACKAGE_DIR, cache_dir, checkpoint_dir
 from .progress import progress_on

@@ -24,7 +24,7 @@ import re
 import shutil
 from pathlib import Path
 
-from ._validate import DiskFullError, atomic_write_text, disk_full
+from .files import DiskFullError, atomic_write_text, disk_full
 from .markers import strip_hidden_tests, strip_solution
 
 TEMPLATES = Path(__file__).resolve().parent / "book_templates"

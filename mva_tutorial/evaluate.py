@@ -206,7 +206,7 @@ def main(argv=None) -> int:
 
 
 def _main(args, views: list[int], methods: list[str]) -> int:
-    from ._validate import atomic_write_text
+    from .files import atomic_write_text
 
     for m in methods:
         method_spec(m)  # ValueError naming the known methods, before anything runs

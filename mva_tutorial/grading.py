@@ -39,7 +39,7 @@ from pathlib import Path
 
 import nbformat
 
-from ._validate import atomic_write_text
+from .files import atomic_write_text
 from .grading_exercise import Outcome, free_names, grade_exercise
 from .grading_sandbox import isolation as isolation_mode
 from .grading_sandbox import stage_package

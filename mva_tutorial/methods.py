@@ -19,11 +19,25 @@ import dataclasses
 import torch
 from torch import nn
 
+from .data.config import CONFIGS as DATASET_CONFIGS
 from .models import ModelConfig, MultiViewAggregator, occupancy_loss
 from .models.dnp import DepthPoseModel, DnPConfig, depth_loss, pose_loss
 from .models.r2n2 import R2N2Config, R2N2Model
-from .run_config import MODEL_SIZES, PAPER_SCALE
 from .symmetry import TYPES, coord_loss, spurious_loss
+
+MODEL_SIZES = ("default", "tiny", "paper")  # the sizes model_config takes
+
+PAPER_SCALE = {"image_size": DATASET_CONFIGS["paper"].image_size,
+               "resolution": DATASET_CONFIGS["paper"].grid, "ray_grid": 56, "depth_samples": 64}
+"""The model fields of the ``paper`` size: the paper's 224 x 224 inputs and renders and its
+32^3 grid, taken from the ``paper`` dataset config (one place for both), its renderer's 56 x 56
+rays of 64 depth samples (section 4, appendix A2); every other field is the ``default``
+size's (the paper gives no widths: DESIGN.md section 7).
+
+>>> PAPER_SCALE["image_size"], PAPER_SCALE["resolution"]
+(224, 32)
+"""
+
 
 
 def _view_loss(model: nn.Module, out: dict, batch: dict) -> torch.Tensor:
@@ -196,7 +210,7 @@ def method_spec(method: str) -> MethodSpec:
 
 
 def model_config(method: str, size: str = "default", **overrides) -> object:
-    """The config of ``method`` at ``size`` (one of :data:`~mva_tutorial.run_config.MODEL_SIZES`:
+    """The config of ``method`` at ``size`` (one of :data:`MODEL_SIZES`:
     ``"default"`` or ``"tiny"``, a preset's ``model``), the method's fixed fields and
     ``overrides`` applied.
 

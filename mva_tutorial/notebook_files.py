@@ -24,7 +24,7 @@ from pathlib import Path
 
 import nbformat
 
-from ._validate import atomic_write_text
+from .files import atomic_write_text
 from .paths import notebook_dir
 
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ._validate import atomic_write
+from .files import atomic_write
 from .paths import checkpoint_dir
 from .version import __version__
 

@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from ._validate import check_positive_int
 from .data.config import CONFIGS as DATASET_CONFIGS
 from .data.config import DatasetConfig
+from .methods import MODEL_SIZES
 
 PRETRAIN_STEPS = 5000  # warm-up steps of the per-pixel networks at --config reduced
 
@@ -48,20 +49,6 @@ compete on the objective L_c + w_s L_s as it stands (``experiments/type_schedule
 measured it; 0.3 has the best validation audit of the schedules measured). The ``paper``
 preset uses it; ``reduced`` and ``tiny`` keep the plain warm-up (``uniform_types = 0``), the
 recipe of the shipped checkpoints."""
-
-MODEL_SIZES = ("default", "tiny", "paper")  # the sizes mva_tutorial.methods.model_config takes
-
-PAPER_SCALE = {"image_size": DATASET_CONFIGS["paper"].image_size,
-               "resolution": DATASET_CONFIGS["paper"].grid, "ray_grid": 56, "depth_samples": 64}
-"""The model fields of the ``paper`` size: the paper's 224 x 224 inputs and renders and its
-32^3 grid, taken from the ``paper`` dataset config (one place for both), its renderer's 56 x 56
-rays of 64 depth samples (section 4, appendix A2); every other field is the ``default``
-size's (the paper gives no widths: DESIGN.md section 7).
-
->>> PAPER_SCALE["image_size"], PAPER_SCALE["resolution"]
-(224, 32)
-"""
-
 
 def check_fraction(value, name: str) -> float:
     """``value`` as a float in ``[0, 1]``; ``ValueError`` naming ``name`` otherwise.

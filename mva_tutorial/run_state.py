@@ -23,9 +23,10 @@ import torch
 import torch.distributed as dist
 
 from . import data
-from ._validate import check_positive_int, name_disk_full
+from ._validate import check_positive_int
 from .data.sources import parse_data, prepare_data
 from .fast import ThreadTuner
+from .files import name_disk_full
 from .methods import (
     build_model,
     loss_weights,

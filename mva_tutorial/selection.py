@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from ._validate import atomic_write
+from .files import atomic_write
 
 __all__ = ["BestState", "joint_score", "warmup_score"]
 

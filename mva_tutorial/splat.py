@@ -52,6 +52,12 @@ __all__ = ["EPS", "aggregate", "cell_weights", "hat_weight", "lift", "sample_vol
 EPS = 1e-6
 """Floor of the view-summed weight W in :func:`aggregate` (cells with less read as empty)."""
 
+def splat_dtype(x: torch.Tensor) -> torch.dtype:
+    """The dtype the splat runs in for features ``x``: float32 for the half-precision dtypes
+    that ``torch.autocast`` gives (the splat's cell indices need float32), else ``x``'s."""
+    return torch.float32 if x.dtype in (torch.float16, torch.bfloat16) else x.dtype
+
+
 def hat_weight(x: torch.Tensor, centers: torch.Tensor, resolution: int) -> torch.Tensor:
     """The 1-D splat weight ``max(0, 1 - R |x - c|)`` of points ``x`` for cell centres ``c``.
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._validate import atomic_write, atomic_write_text
+from .files import atomic_write, atomic_write_text
 from .paper_numbers import PAPER_NAMES
 from .shapes import CATEGORIES
 

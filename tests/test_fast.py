@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from mva_tutorial import fast
+from mva_tutorial import fast, frustum
 from mva_tutorial.camera import intrinsics, sample_cameras
 from mva_tutorial.models.renderer import VolumeRenderer, ray_depths, ray_points, sample_frustum
 
@@ -25,7 +25,7 @@ def test_gather_equals_grid_sample_float64():
     pts = torch.cat([pts, torch.full_like(pts[:, :1], 0.5), pts[:, :1] * 3], dim=1)
     vol = torch.randn(2, 5, 6, 6, 6, dtype=torch.float64, requires_grad=True)
     a = sample_frustum(vol, pts)
-    b = fast.sample_frustum_fast(vol, pts)
+    b = frustum.sample_frustum_fast(vol, pts)
     assert b.shape == a.shape and b.is_contiguous(memory_format=torch.channels_last_3d)
     torch.testing.assert_close(b, a, atol=1e-12, rtol=0)
     g = torch.randn_like(a)
@@ -37,16 +37,16 @@ def test_gather_equals_grid_sample_float64():
 def test_gather_gradcheck():
     pts = _points(1, 1, 3, 3)
     vol = torch.randn(1, 2, 4, 4, 4, dtype=torch.float64, requires_grad=True)
-    corners = fast.frustum_corners(pts, 4)
-    assert torch.autograd.gradcheck(lambda v: fast.gather_frustum(v, corners), (vol,))
+    corners = frustum.frustum_corners(pts, 4)
+    assert torch.autograd.gradcheck(lambda v: frustum.gather_frustum(v, corners), (vol,))
 
 
 def _plain(renderer, *args):
-    cache, fast._CACHE = fast._CACHE, None
+    cache, frustum._CACHE = frustum._CACHE, None
     try:
         return renderer(*args)
     finally:
-        fast._CACHE = cache
+        frustum._CACHE = cache
 
 
 def test_renderer_reuse_frustum_same_output_and_cache():
@@ -56,18 +56,18 @@ def test_renderer_reuse_frustum_same_output_and_cache():
     K = torch.tensor(intrinsics(32), dtype=torch.float64).expand(2, 3, 3)
     cams = torch.tensor(sample_cameras(6, 1), dtype=torch.float64).reshape(2, 3, 4, 4)
     plain = r(vol, K, cams)
-    with fast.reuse_frustum():
+    with frustum.reuse_frustum():
         first = r(vol, K, cams)
-        assert len(fast._CACHE) == 1
+        assert len(frustum._CACHE) == 1
         second = r(vol * 2, K, cams)  # the same cameras: the cached corners
-        assert len(fast._CACHE) == 1
+        assert len(frustum._CACHE) == 1
         r(vol, K, cams.clone())  # other camera tensors: new corners
-        assert len(fast._CACHE) == 2
+        assert len(frustum._CACHE) == 2
         other = VolumeRenderer(4, 32, 8, 6).double()  # other depth samples: its own corners
         torch.testing.assert_close(other(vol, K, cams)["rgb"],
                                    _plain(other, vol, K, cams)["rgb"], atol=1e-12, rtol=0)
-        assert len(fast._CACHE) == 3
-    assert fast._CACHE is None  # emptied on exit
+        assert len(frustum._CACHE) == 3
+    assert frustum._CACHE is None  # emptied on exit
     for key in plain:
         torch.testing.assert_close(first[key], plain[key], atol=1e-12, rtol=0)
     torch.testing.assert_close(second["rgb"], r(vol * 2, K, cams)["rgb"], atol=1e-12, rtol=0)

@@ -10,6 +10,7 @@ import torch
 from mva_tutorial.data import MVADataset
 from mva_tutorial.methods import (
     METHODS,
+    MODEL_SIZES,
     MethodSpec,
     build_model,
     loss_weights,
@@ -18,7 +19,6 @@ from mva_tutorial.methods import (
     training_loss,
     warmup_loss,
 )
-from mva_tutorial.run_config import MODEL_SIZES
 from mva_tutorial.symmetry import TYPES
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import atomic_write_text
+from ..files import atomic_write_text
 from .config import DatasetConfig, get_config
 
 SPLITS = ("train", "val", "test")

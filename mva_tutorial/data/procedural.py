@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import camera, voxels
-from .._validate import atomic_write
+from ..files import atomic_write
 from ..progress import progress_on
 from ..shapes import make_shape
 from . import config as data_config

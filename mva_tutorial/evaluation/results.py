@@ -10,8 +10,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .. import tables as T
-from .._validate import atomic_write_text
 from ..ablation import ablation_markdown, symmetry_ablation
+from ..files import atomic_write_text
 from ..paper_numbers import NOTE, PAPER_IOU, PAPER_L1
 from ..paths import shown_path
 from ..pretrained import train_command

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
-from ..fast import reuse_frustum
+from ..frustum import reuse_frustum
 from ..metrics import batches, iou
 from ..progress import progress_on
 

@@ -30,8 +30,7 @@ from dataclasses import dataclass
 import torch
 
 from .._validate import as_float_mask
-from ..fast import splat_dtype
-from ..splat import aggregate, lift
+from ..splat import aggregate, lift, splat_dtype
 from ..symmetry import TYPES, check_types
 from .base import ConfigIO, VolumeModel, check_views
 from .heads import OccupancyHead

@@ -41,8 +41,7 @@ from ..camera import (
     intrinsics,
     unproject_depth_torch,
 )
-from ..fast import splat_dtype
-from ..splat import aggregate, lift
+from ..splat import aggregate, lift, splat_dtype
 from .base import ConfigIO, VolumeModel, check_views
 from .heads import OccupancyHead
 from .unet2d import UNet2D, group_norm_groups

@@ -34,7 +34,7 @@ from torch import nn
 
 from .._validate import check_finite, check_floating, check_positive_int, check_shape
 from ..camera import camera_rays, scale_intrinsics
-from ..fast import cached_corners, gather_frustum
+from ..frustum import cached_corners, gather_frustum
 from ..grid import to_grid_sample_coords
 from .unet2d import group_norm_groups
 
@@ -248,7 +248,7 @@ class VolumeRenderer(nn.Module):
         # converted to the volume's device; their dtype follows the volume's below
         K = torch.as_tensor(K, device=volume.device)
         cam2world = torch.as_tensor(cam2world, device=volume.device)
-        cameras = (K, cam2world)  # as given: the key of fast.reuse_frustum's corner cache
+        cameras = (K, cam2world)  # as given: the key of frustum.reuse_frustum's corner cache
         single = cam2world.dim() == 3
         if single:
             cam2world = cam2world[:, None]
@@ -273,7 +273,7 @@ class VolumeRenderer(nn.Module):
             return pts.view(b, n_views, d_n, g, g, 3)
 
         # the views are folded into the batch axis for the CNNs: feats (B*V, C, D, Hc, Wc);
-        # inside fast.reuse_frustum() (the evaluation) cameras seen before reuse their corners
+        # inside frustum.reuse_frustum() (the evaluation) cameras seen before reuse their corners
         corners = cached_corners(cameras[0], cameras[1], volume.shape[-1], dtype, points,
                                  (g, d_n, self.near, self.far, self.image_size))
         if corners is None:
