@@ -12,7 +12,7 @@ them (3D-R2N2 has no warm-up: all its budget is joint steps). Counts are rounded
 
 Prints the CPU capability, each method's seconds per step and its step counts, and ends with
 the counts as ``{method: (warm-up steps, joint steps)}``, the form of
-:data:`mva_tutorial.run_config.BUDGET_STEPS`. The data set must be built
+:data:`mva_tutorial.training.run_config.BUDGET_STEPS`. The data set must be built
 (``python -m mva_tutorial data build --config small``).
 """
 
@@ -26,9 +26,9 @@ import time
 import torch
 
 from mva_tutorial import data
-from mva_tutorial.fast import ThreadTuner, fast_step
-from mva_tutorial.methods import build_model, training_loss, warmup_loss
-from mva_tutorial.run_config import PRESETS
+from mva_tutorial.models.methods import build_model, training_loss, warmup_loss
+from mva_tutorial.training.fast_path import ThreadTuner, fast_step
+from mva_tutorial.training.run_config import PRESETS
 
 METHODS = ("ours", "ours_nosym", "ours_cont", "dnp", "r2n2")
 

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import torch
 
-from mva_tutorial import grading
-from mva_tutorial.grading_sandbox import isolation
-from mva_tutorial.markers import MASTER_DIR
+from mva_tutorial.course import grading
+from mva_tutorial.course.grading_sandbox import isolation
+from mva_tutorial.course.markers import MASTER_DIR
 
 NB01 = "01_symmetry_closures_and_losses.ipynb"
 
@@ -64,7 +64,7 @@ def reference_seconds(root: Path, n: int, commit: str) -> float:
         (root / "ref").mkdir()
         source, subs = class_of(root / "ref", n)
         t0 = time.perf_counter()
-        res = subprocess.run([sys.executable, "-m", "mva_tutorial.assignments", "grade",
+        res = subprocess.run([sys.executable, "-m", "mva_tutorial", "assignments", "grade",
                               str(subs), "--out", str(root / "ref.csv"), "--source", str(source),
                               "--timeout", "120"], cwd=tree, capture_output=True, text=True,
                              env={**os.environ, "PYTHONPATH": str(tree)})

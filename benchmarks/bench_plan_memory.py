@@ -3,12 +3,12 @@
     python benchmarks/bench_plan_memory.py [--config reduced] [--method ours]
 
 For the preset at batch 1: the plan's figure (the model state, 16 bytes a parameter, plus one
-sample's saved activations and inputs, :func:`mva_tutorial.plan.plan_run`) and the measured
-memory of a joint step in a process of its own (:func:`mva_tutorial.plan.measure_step_memory`:
-the weights plus the peak of torch's allocations over the first step, the figure
-``tests/test_plan.py`` checks, and the resident set's rise over the second step, which adds
-the C library's and the libraries' own memory), and their ratios to the plan. Prints the CPU
-capability and the load.
+sample's saved activations and inputs, :func:`mva_tutorial.training.plan.plan_run`) and the measured
+memory of a joint step in a process of its own
+(:func:`mva_tutorial.training.plan.measure_step_memory`: the weights plus the peak of torch's
+allocations over the first step, the figure ``tests/test_plan.py`` checks, and the resident set's
+rise over the second step, which adds the C library's and the libraries' own memory), and their
+ratios to the plan. Prints the CPU capability and the load.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import sys
 
 import torch
 
-from mva_tutorial.plan import plan_run
-from mva_tutorial.run_config import TrainConfig
+from mva_tutorial.training.plan import plan_run
+from mva_tutorial.training.run_config import TrainConfig
 
 
 def main() -> None:
@@ -32,8 +32,8 @@ def main() -> None:
     args = p.parse_args()
     cfg = TrainConfig.from_preset(args.config, method=args.method, batch_size=1, select=False,
                                   val_every=10 ** 6)
-    code = ("import json, sys; from mva_tutorial.plan import measure_step_memory; "
-            "from mva_tutorial.run_config import TrainConfig; "
+    code = ("import json, sys; from mva_tutorial.training.plan import measure_step_memory; "
+            "from mva_tutorial.training.run_config import TrainConfig; "
             f"cfg = TrainConfig.from_preset({args.config!r}, method={args.method!r}, "
             "batch_size=1, select=False, val_every=10**6); "
             "print(json.dumps(measure_step_memory(cfg)))")

@@ -1,4 +1,5 @@
-"""Throughput of :func:`mva_tutorial.splat.splat_points` against its grid_sample-adjoint reference.
+"""Throughput of :func:`mva_tutorial.ops.splat.splat_points` against its grid_sample-adjoint
+reference.
 
 Both run in the same process on the same random points (about 1/4 of them partly or wholly
 outside the grid), interleaved, so the ratio is fair even on a busy machine; the median of the
@@ -20,8 +21,8 @@ import time
 
 import torch
 
-from mva_tutorial.grid import to_grid_sample_coords
-from mva_tutorial.splat import splat_points, splat_points_reference
+from mva_tutorial.ops.grid import to_grid_sample_coords
+from mva_tutorial.ops.splat import splat_points, splat_points_reference
 
 
 def adjoint_kernel(points, feats, weights, resolution):

@@ -7,8 +7,8 @@ the timed steps and a per-part breakdown (forward pieces, backward).
 
     python benchmarks/bench_train_step.py [--steps 10] [--threads 2] [--method ours]
 
-With ``--compare`` it times the fast path (:mod:`mva_tutorial.fast`, what ``train`` uses
-unless ``--no-fast``) and the plain eager path alternately, step by step, on the same batches
+With ``--compare`` it times the fast path (:mod:`mva_tutorial.training.fast_path`, what ``train``
+uses unless ``--no-fast``) and the plain eager path alternately, step by step, on the same batches
 (two models with the same initial weights), for the joint step and for the warm-up step, and
 ends with the line
 ``speedup joint X.XX warmup Y.YY (fast A.AAA s / plain B.BBB s; warm-up fast C.CCC s / plain
@@ -24,12 +24,12 @@ import time
 
 import torch
 
-from mva_tutorial.fast import ThreadTuner, fast_step
-from mva_tutorial.methods import build_model, training_loss, warmup_loss
+from mva_tutorial.models.methods import build_model, training_loss, warmup_loss
+from mva_tutorial.training.fast_path import ThreadTuner, fast_step
 
 
 def random_batch(b=4, k=4, v=5, h=64, r=32):
-    from mva_tutorial.camera import intrinsics, sample_cameras
+    from mva_tutorial.ops.camera import intrinsics, sample_cameras
 
     g = torch.Generator().manual_seed(0)
     mask = torch.zeros(b, k, 1, h, h, dtype=torch.bool)
@@ -78,10 +78,11 @@ def time_steps(method: str, batch: dict, steps: int, warmup: int = 2):
 def compare_stage(method: str, batch: dict, steps: int, threads: int, warmup: bool,
                   untimed: int = 2) -> tuple[list[float], list[float], ThreadTuner]:
     """Alternate one plain step (``threads`` threads) and one fast step
-    (:func:`~mva_tutorial.fast.fast_step`: the batch checked once, the models' value checks
-    off, the thread count of a :class:`~mva_tutorial.fast.ThreadTuner`) on ``batch``, each
-    on its own model and Adam with the same initial weights; ``untimed`` steps of each first.
-    Returns the seconds of the timed plain steps, of the timed fast steps, and the tuner."""
+    (:func:`~mva_tutorial.training.fast_path.fast_step`: the batch checked once, the models' value
+    checks off, the thread count of a :class:`~mva_tutorial.training.fast_path.ThreadTuner`) on
+    ``batch``, each on its own model and Adam with the same initial weights; ``untimed`` steps of
+    each first. Returns the seconds of the timed plain steps, of the timed fast steps, and the
+    tuner."""
     nets = []
     for _ in range(2):
         torch.manual_seed(0)

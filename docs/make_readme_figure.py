@@ -23,7 +23,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from mva_tutorial import camera, render, shapes  # noqa: E402
+from mva_tutorial.data import render, shapes  # noqa: E402
+from mva_tutorial.ops import camera  # noqa: E402
 from mva_tutorial.viz import set_axes_equal  # noqa: E402
 
 RES = 128

@@ -9,16 +9,17 @@
   preset as in ``train`` and ``evaluate`` (``reduced``, its alias ``small``, or ``tiny`` with
   ``--checkpoints DIR``); ``--train`` retrains every method at that preset first.
 - ``train``, ``evaluate``, ``data``, ``assignments``: the commands of
-  :mod:`mva_tutorial.train`, :mod:`mva_tutorial.evaluate`, :mod:`mva_tutorial.data` and
-  :mod:`mva_tutorial.assignments`, with their own options (``mva-tutorial train --help``); the
-  ``python -m mva_tutorial.train`` forms are the same commands.
-- ``types CHECKPOINT [--split val]``: the type audit, ``python -m mva_tutorial.analysis
-  types`` (:mod:`mva_tutorial.type_report`): does f_theta put its probability on each
+  :mod:`mva_tutorial.training.train`, :mod:`mva_tutorial.evaluation.evaluate`,
+  :mod:`mva_tutorial.data` and
+  :mod:`mva_tutorial.course.assignments`, with their own options (``mva-tutorial train --help``);
+  the ``python -m mva_tutorial train`` forms are the same commands.
+- ``types CHECKPOINT [--split val]``: the type audit, ``python -m mva_tutorial.evaluation.analysis
+  types`` (:mod:`mva_tutorial.evaluation.type_report`): does f_theta put its probability on each
   object's cheapest symmetry type?
 - ``book --out DIR [--notebooks 01,03] [--instructor]``: the tutorial as a static site that
-  reads offline (:mod:`mva_tutorial.book`).
+  reads offline (:mod:`mva_tutorial.publish.book`).
 - ``notebooks --out DIR [--student]``: copies the notebooks into a folder to work in
-  (:mod:`mva_tutorial.notebook_files`), the way to get them from a wheel install.
+  (:mod:`mva_tutorial.publish.notebook_files`), the way to get them from a wheel install.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from pathlib import Path
 
 from .paths import cache_dir, checkpoint_dir
 from .progress import add_quiet_argument
-from .run_config import dataset_config, preset, preset_names
+from .training.run_config import dataset_config, preset, preset_names
 from .version import __version__
 
 
@@ -42,7 +43,7 @@ def status() -> dict:
     info = {"version": __version__, "torch": torch.__version__,
             "cuda": torch.cuda.is_available(), "cache": str(cache_dir())}
     try:
-        from . import render
+        from .data import render
 
         info["renderer"] = render.backend_name()
     except Exception as e:  # noqa: BLE001 - reported, not raised
@@ -65,7 +66,8 @@ def selfcheck(verbose: bool = True) -> dict:
     import numpy as np
     import torch
 
-    from . import camera, render, shapes, splat, symmetry, voxels
+    from .data import render, shapes
+    from .ops import camera, splat, symmetry, voxels
 
     t0 = time.time()
     results = {}
@@ -130,7 +132,7 @@ def reproduce(out: str = "results", train: bool = False, config: str = "reduced"
     print("[2/3] self-check")
     checks = selfcheck()
     print("[3/3] evaluation")
-    from . import evaluate
+    from .evaluation import evaluate
 
     evaluated = evaluate.reproduce_tables(out_dir, train=train, config=run.name,
                                           train_config=run.name, checkpoints=checkpoints,
@@ -150,14 +152,18 @@ def reproduce(out: str = "results", train: bool = False, config: str = "reduced"
 
 # subcommand -> (module whose main(argv) runs it, one line of help); each parses its own options
 DELEGATED = {
-    "train": ("mva_tutorial.train", "train a method at a preset (--method, --config, --out)"),
-    "evaluate": ("mva_tutorial.evaluate", "evaluate checkpoints on a split (IoU, L1)"),
+    "train": ("mva_tutorial.training.train",
+              "train a method at a preset (--method, --config, --out)"),
+    "evaluate": ("mva_tutorial.evaluation.evaluate", "evaluate checkpoints on a split (IoU, L1)"),
     "data": ("mva_tutorial.data.cli", "build or check the procedural datasets"),
-    "assignments": ("mva_tutorial.assignments", "student notebooks for a course, and grading"),
-    "types": ("mva_tutorial.type_report", "does f_theta infer the symmetry? CHECKPOINT "
-              "[--split val]"),
-    "notebooks": ("mva_tutorial.notebook_files", "copy the notebooks into a folder to work in "
-                  "(--out DIR [--student])"),
+    "assignments": ("mva_tutorial.course.assignments",
+                    "student notebooks for a course, and grading"),
+    "types": ("mva_tutorial.evaluation.type_report",
+              "does f_theta infer the symmetry? CHECKPOINT [--split val]"),
+    "ceiling": ("mva_tutorial.evaluation.ceiling",
+                "the refinement on fixed liftings: which half limits the IoU"),
+    "notebooks": ("mva_tutorial.publish.notebook_files",
+                  "copy the notebooks into a folder to work in (--out DIR [--student])"),
 }
 
 
@@ -172,7 +178,7 @@ def main(argv=None) -> int:
     add_quiet_argument(r)
     r.add_argument("--train", action="store_true", help="retrain the methods first")
     r.add_argument("--config", default="reduced", choices=preset_names(),
-                   help="the preset, as in python -m mva_tutorial.train: reduced (default; its "
+                   help="the preset, as in python -m mva_tutorial train: reduced (default; its "
                         "alias small) or tiny (with --checkpoints)")
     r.add_argument("--checkpoints", default=None,
                    help="the checkpoints to evaluate (and --train into); default: "
@@ -192,7 +198,7 @@ def main(argv=None) -> int:
         return module.main(argv if argv[0] == "types" else argv[1:])
     args = p.parse_args(argv)
     if args.cmd == "book":
-        from . import book
+        from .publish import book
 
         return book.main_from_args(args)
     if args.cmd in (None, "status"):

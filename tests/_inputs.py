@@ -20,7 +20,7 @@ def random_views(b: int = 2, k: int = 3, size: int = 32, seed: int = 0):
 def tiny_model(method: str, seed: int = 0):
     """An untrained ``method`` model of the tiny size, its weights drawn from ``seed``, in eval
     mode."""
-    from mva_tutorial.methods import build_model
+    from mva_tutorial.models.methods import build_model
 
     torch.manual_seed(seed)
     return build_model(method, "tiny").eval()

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from mva_tutorial.data.shapenet import SHAPENET_TO_CANONICAL
-from mva_tutorial.shapes import make_shape
+from mva_tutorial.data.shapes import make_shape
 
 SYNSETS = {"03001627": "chair", "04379243": "table"}  # two of the paper's 13
 

@@ -1,4 +1,4 @@
-from mva_tutorial.ablation import ABLATION, ablation_markdown, symmetry_ablation
+from mva_tutorial.evaluation.ablation import ABLATION, ablation_markdown, symmetry_ablation
 
 
 def _rows(values, views=4):

@@ -4,9 +4,9 @@ import pytest
 import torch
 from _inputs import random_views
 
-from mva_tutorial.camera import intrinsics, sample_cameras
 from mva_tutorial.models import ModelConfig, MultiViewAggregator, occupancy_loss
-from mva_tutorial.symmetry import TYPES
+from mva_tutorial.ops.camera import intrinsics, sample_cameras
+from mva_tutorial.ops.symmetry import TYPES
 
 
 def cameras(b: int, v: int, size: int, seed: int = 0):
@@ -101,7 +101,7 @@ def test_empty_masks_and_views_are_refused_by_name(model):
 
 def test_empty_masks_give_finite_output(model):
     """Inside the fast path's trusted inputs (no value checks) empty masks stay finite."""
-    from mva_tutorial.fast import fast_step
+    from mva_tutorial.training.fast_path import fast_step
 
     rgb, mask = random_views()
     with fast_step({"rgb": rgb, "mask": mask}):
@@ -114,7 +114,7 @@ def test_empty_masks_give_finite_output(model):
 
 
 def test_an_object_with_no_valid_view_is_finite(model):
-    from mva_tutorial.fast import fast_step
+    from mva_tutorial.training.fast_path import fast_step
 
     rgb, mask = random_views()
     with fast_step({"rgb": rgb, "mask": mask}):

@@ -1,5 +1,5 @@
-"""Tests for mva_tutorial.allocator: the tunable reaches the child processes, the parent's
-environment comes back unchanged, and with it a large tensor allocated and freed again and
+"""Tests for mva_tutorial.evaluation.allocator: the tunable reaches the child processes, the
+parent's environment comes back unchanged, and with it a large tensor allocated and freed again and
 again costs far fewer page faults (counted, not timed)."""
 
 from __future__ import annotations
@@ -11,7 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from mva_tutorial.allocator import HUGE_PAGES_TUNABLE, large_pages_for_children, with_tunable
+from mva_tutorial.evaluation.allocator import (
+    HUGE_PAGES_TUNABLE,
+    large_pages_for_children,
+    with_tunable,
+)
 
 # five 40 MB tensors allocated, touched and freed after one warm-up; prints the minor faults
 CHILD = """

@@ -5,7 +5,7 @@ matplotlib.use("Agg")
 import pytest  # noqa: E402
 import torch  # noqa: E402
 
-from mva_tutorial.analysis import (  # noqa: E402
+from mva_tutorial.evaluation.analysis import (
     axis_errors,
     plot_single_view_lifts,
     plot_sym_pred,
@@ -15,8 +15,8 @@ from mva_tutorial.analysis import (  # noqa: E402
     type_costs,
     type_shares,
 )
-from mva_tutorial.methods import build_model  # noqa: E402
-from mva_tutorial.symmetry import min_closure_distance  # noqa: E402
+from mva_tutorial.models.methods import build_model  # noqa: E402
+from mva_tutorial.ops.symmetry import min_closure_distance  # noqa: E402
 
 
 def test_type_maps():

@@ -10,7 +10,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from mva_tutorial import assignments, checks
+from mva_tutorial.course import assignments, checks
 
 ROOT = Path(__file__).resolve().parents[1]
 MASTERS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
@@ -187,7 +187,7 @@ def test_solution_regions_need_nbgrader_metadata_and_masters_are_never_overwritt
 
 def test_cli_builds_the_chosen_notebooks_with_a_summary(tmp_path):
     out = tmp_path / "student"
-    res = subprocess.run([sys.executable, "-m", "mva_tutorial.assignments", "build", "--out",
+    res = subprocess.run([sys.executable, "-m", "mva_tutorial", "assignments", "build", "--out",
                           str(out), "--notebooks", "01,03"], capture_output=True, text=True,
                          timeout=120, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
@@ -196,7 +196,7 @@ def test_cli_builds_the_chosen_notebooks_with_a_summary(tmp_path):
            "coord_loss, spurious_loss), 1 written (q_regression_mean)" in res.stdout
     assert "03_feature_splatting.ipynb: 2 exercises (cell_weights, lift)" in res.stdout
     assert "with 6 exercises and 1 written question to" in res.stdout
-    bad = subprocess.run([sys.executable, "-m", "mva_tutorial.assignments", "build", "--out",
+    bad = subprocess.run([sys.executable, "-m", "mva_tutorial", "assignments", "build", "--out",
                           str(out), "--notebooks", "99"], capture_output=True, text=True,
                          timeout=120, cwd=tmp_path)
     assert bad.returncode == 2 and "no notebook matches '99'" in bad.stderr

@@ -12,9 +12,9 @@ import pytest
 import torch
 from _inputs import random_views
 
-from mva_tutorial import camera as C
-from mva_tutorial import pretrained
-from mva_tutorial.methods import (
+from mva_tutorial.models import ModelConfig, pretrained
+from mva_tutorial.models.dnp import DnPConfig, depth_loss, pose_loss
+from mva_tutorial.models.methods import (
     METHODS,
     build_model,
     loss_weights,
@@ -22,9 +22,8 @@ from mva_tutorial.methods import (
     training_loss,
     warmup_loss,
 )
-from mva_tutorial.models import ModelConfig
-from mva_tutorial.models.dnp import DnPConfig, depth_loss, pose_loss
 from mva_tutorial.models.r2n2 import R2N2Config, R2N2Model
+from mva_tutorial.ops import camera as C
 
 BASELINES = ("dnp", "r2n2")
 
@@ -195,7 +194,7 @@ def test_training_loss_terms_equal_their_definitions_per_view(name):
     A wiring mistake (the field repeated in the wrong order, NOCS not centred) changes them."""
     import torch.nn.functional as F
 
-    from mva_tutorial.symmetry import coord_loss, spurious_loss
+    from mva_tutorial.ops.symmetry import coord_loss, spurious_loss
 
     torch.manual_seed(0)
     model = build_model(name, "tiny").eval()
@@ -279,7 +278,7 @@ def test_registry_and_weights():
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    from mva_tutorial.train import TrainConfig, train
+    from mva_tutorial.training.train import TrainConfig, train
 
     out = tmp_path_factory.mktemp("baselines")
     ckpts = {}
@@ -310,7 +309,7 @@ def test_training_writes_loadable_checkpoints(trained, method):
 
 def test_evaluate_treats_baselines_alike(trained, method):
     from mva_tutorial.data import MVADataset
-    from mva_tutorial.evaluate import evaluate_model
+    from mva_tutorial.evaluation.evaluate import evaluate_model
 
     model, _ = pretrained.load_checkpoint(trained[1][method])
     res = evaluate_model(model, MVADataset("val", 2, 2, config="tiny"), limit=2)
@@ -327,7 +326,7 @@ def test_checkpoint_of_another_class_is_refused(trained, tmp_path):
 
 
 def test_no_detach_is_refused_for_r2n2():
-    from mva_tutorial.train import TrainConfig, train
+    from mva_tutorial.training.train import TrainConfig, train
 
     with pytest.raises(ValueError, match="no-detach"):
         train(TrainConfig(method="r2n2", config="tiny", detach_coords=False), "/tmp/never")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from mva_tutorial import book, book_pages
+from mva_tutorial.publish import book, book_pages
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOK = "01_symmetry_closures_and_losses"
@@ -72,8 +72,8 @@ def test_book_writes_index_and_a_page_with_embedded_figures(book_site):
 
 
 def test_the_public_site_has_no_solution_and_reads_offline(book_site):
-    from mva_tutorial.markers import BEGIN, END
-    from mva_tutorial.notebook_files import select_notebooks
+    from mva_tutorial.course.markers import BEGIN, END
+    from mva_tutorial.publish.notebook_files import select_notebooks
 
     text = (book_site / f"{NOTEBOOK}.html").read_text()
     for word in SOLUTION_WORDS:
@@ -296,7 +296,7 @@ def test_a_full_disk_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
     import nbformat
     from _full_disk import full_tmpfs, last_line
 
-    from mva_tutorial import book
+    from mva_tutorial.publish import book
 
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# A page\n" + "x" * 9000)])
     monkeypatch.setattr(book, "execute_notebook", lambda path, **kw: (nb, 0.1, None))

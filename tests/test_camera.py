@@ -1,4 +1,4 @@
-"""Tests for mva_tutorial.camera: conventions, sampling, project/unproject round trips, rays."""
+"""Tests for mva_tutorial.ops.camera: conventions, sampling, project/unproject round trips, rays."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial import camera as C
+from mva_tutorial.ops import camera as C
 
 
 def _is_rotation(R: np.ndarray) -> bool:

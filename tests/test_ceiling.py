@@ -1,9 +1,9 @@
 import pytest
 import torch
 
-from mva_tutorial import ceiling
-from mva_tutorial import experiments as ex
-from mva_tutorial.methods import build_model
+from mva_tutorial.evaluation import ceiling
+from mva_tutorial.models.methods import build_model
+from mva_tutorial.training import live_training as ex
 
 
 def _item(r=16, h=32, seed=0):

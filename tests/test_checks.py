@@ -7,13 +7,20 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial import camera, capstone, checks
-from mva_tutorial.evaluate import iou
-from mva_tutorial.grid import sample_distance_field
+from mva_tutorial.course import capstone, checks
+from mva_tutorial.evaluation.evaluate import iou
 from mva_tutorial.models.heads import occupancy_loss
 from mva_tutorial.models.renderer import composite, ray_points
-from mva_tutorial.splat import aggregate, cell_weights, lift
-from mva_tutorial.symmetry import TYPES, closure, coord_loss, min_closure_distance, spurious_loss
+from mva_tutorial.ops import camera
+from mva_tutorial.ops.grid import sample_distance_field
+from mva_tutorial.ops.splat import aggregate, cell_weights, lift
+from mva_tutorial.ops.symmetry import (
+    TYPES,
+    closure,
+    coord_loss,
+    min_closure_distance,
+    spurious_loss,
+)
 
 
 @pytest.fixture(autouse=True)

@@ -1,12 +1,13 @@
-"""The guard of the checkers (mva_tutorial.checks.guard) and the comparison machinery
-(mva_tutorial.checks.core), tested directly; tests/test_grading.py runs the guard through
+"""The guard of the checkers (mva_tutorial.course.checks.guard) and the comparison machinery
+(mva_tutorial.course.checks.core), tested directly; tests/test_grading.py runs the guard through
 every exercise's checker."""
 
 import pytest
 import torch
 
-from mva_tutorial import checks, splat, symmetry
-from mva_tutorial.checks import core, guard
+from mva_tutorial.course import checks
+from mva_tutorial.course.checks import core, guard
+from mva_tutorial.ops import splat, symmetry
 
 
 def test_forbid_swaps_the_reference_everywhere_and_restores_it():
@@ -15,7 +16,7 @@ def test_forbid_swaps_the_reference_everywhere_and_restores_it():
         assert symmetry.closure is not original and checks.symmetry.closure is not original
         with pytest.raises(guard.ReferenceUsed, match="use your own implementation"):
             symmetry.closure(torch.zeros(3), "rot2_z")
-    assert hits == ["mva_tutorial.symmetry.closure"]
+    assert hits == ["mva_tutorial.ops.symmetry.closure"]
     assert symmetry.closure is original and checks.symmetry.closure is original
 
 

@@ -2,8 +2,8 @@
 
 import pytest
 
-from mva_tutorial.claims import claims_markdown, paper_claims
-from mva_tutorial.shapes import CATEGORIES
+from mva_tutorial.data.shapes import CATEGORIES
+from mva_tutorial.evaluation.claims import claims_markdown, paper_claims
 
 METHODS = ("ours", "ours_nosym", "dnp", "r2n2")
 

@@ -1,4 +1,5 @@
-"""Tests for mva_tutorial.coverage: surface cells, coverage, ground-truth lifting and aggregation.
+"""Tests for mva_tutorial.ops.coverage: surface cells, coverage, ground-truth lifting and
+aggregation.
 
 The synthetic object is an axis-aligned box of whole cells, centred in the grid (so it has the
 reflect_y and rot2_z symmetries), whose "views" each see one face: the NOCS of every pixel lies
@@ -11,9 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial import coverage as cov
-from mva_tutorial.splat import splat_points_reference
-from mva_tutorial.symmetry import closure
+from mva_tutorial.ops import coverage as cov
+from mva_tutorial.ops.splat import splat_points_reference
+from mva_tutorial.ops.symmetry import closure
 
 R, H = 16, 20
 LO, HI = (4, 5, 3), (11, 10, 12)  # inclusive cell ranges of the box in x, y, z (centred)

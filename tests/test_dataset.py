@@ -111,7 +111,7 @@ def test_distance_field_is_zero_on_the_surface_in_the_grid_axis_order(built):
     """The stored distance field (the one L_s reads) is near 0 at the object's own surface
     points, read through grid.sample_distance_field; with its x and z axes swapped it is not,
     so the test would catch an axis-order mistake in writing or reading it."""
-    from mva_tutorial.grid import sample_distance_field
+    from mva_tutorial.ops.grid import sample_distance_field
 
     ds = MVADataset("test", n_views=5, n_novel=0, config=CFG, root=built, build=False)
     for i in range(len(ds)):

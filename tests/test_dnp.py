@@ -9,7 +9,6 @@ import pytest
 import torch
 from _inputs import random_views
 
-from mva_tutorial import camera as C
 from mva_tutorial.models.dnp import (
     DepthPoseModel,
     DnPConfig,
@@ -18,7 +17,8 @@ from mva_tutorial.models.dnp import (
     pose_loss,
     pose_vector,
 )
-from mva_tutorial.splat import aggregate, lift
+from mva_tutorial.ops import camera as C
+from mva_tutorial.ops.splat import aggregate, lift
 
 
 def test_pose_vector_round_trip_and_gradcheck():

@@ -24,9 +24,9 @@ MODULES = _modules_with_examples()
 
 
 def test_some_modules_have_examples():
-    geometry = {"mva_tutorial." + m for m in ("camera", "grid", "pixels", "splat", "symmetry",
-                                             "voxels", "models.unet2d")}
-    assert geometry | {"mva_tutorial.paper_numbers"} <= set(MODULES)
+    geometry = {"mva_tutorial." + m for m in ("ops.camera", "ops.grid", "ops.pixels", "ops.splat",
+                                             "ops.symmetry", "ops.voxels", "models.unet2d")}
+    assert geometry | {"mva_tutorial.evaluation.paper_numbers"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -1,5 +1,5 @@
-"""Tests for mva_tutorial.evaluate: IoU, subsets, multi-view evaluation, view-order sensitivity,
-checkpoint loading with missing methods, and the results/ folder on the tiny dataset.
+"""Tests for mva_tutorial.evaluation.evaluate: IoU, subsets, multi-view evaluation, view-order
+sensitivity, checkpoint loading with missing methods, and the results/ folder on the tiny dataset.
 
 No test depends on a shipped checkpoint: tiny checkpoints are trained (two steps) or saved from
 freshly built tiny models into a temporary folder, and the evaluation runs on ``config="tiny"``.
@@ -15,17 +15,17 @@ import pytest
 import torch
 from _inputs import tiny_model
 
-from mva_tutorial import evaluate as E
-from mva_tutorial import metrics
-from mva_tutorial.pretrained import save_checkpoint
-from mva_tutorial.run_config import preset
-from mva_tutorial.shapes import CATEGORIES
+from mva_tutorial.data.shapes import CATEGORIES
+from mva_tutorial.evaluation import evaluate as E
+from mva_tutorial.models.pretrained import save_checkpoint
+from mva_tutorial.ops import metrics
+from mva_tutorial.training.run_config import preset
 
 
 @pytest.fixture(scope="module")
 def ckpt_dir(tmp_path_factory):
     """ours trained for two steps by ``train.train``; r2n2 saved untrained; nothing else."""
-    from mva_tutorial import train
+    from mva_tutorial.training import train
 
     d = tmp_path_factory.mktemp("ckpts")
     train.train(train.TrainConfig(method="ours", config="tiny", steps=2, batch_size=2,
@@ -65,7 +65,7 @@ def test_load_models_skips_missing_checkpoints_with_one_line_each(ckpt_dir, caps
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 2
     assert lines[0].startswith("dnp: no shipped checkpoint (train it with: python -m "
-                               "mva_tutorial.train --method dnp")
+                               "mva_tutorial train --method dnp")
     thr = float(models["ours"].threshold)  # chosen on validation by train
     assert min(abs(thr - t) for t in E.THRESHOLDS) < 1e-6
     with pytest.raises(ValueError, match="unknown"):
@@ -119,7 +119,7 @@ def test_cli_writes_the_results_folder_with_dashes_for_missing_methods(ckpt_dir,
 
 
 def test_reproduce_tables_with_train_retrains_every_method_first(tmp_path, monkeypatch):
-    from mva_tutorial import train
+    from mva_tutorial.training import train
 
     calls = []
 

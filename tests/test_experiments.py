@@ -1,7 +1,7 @@
 import torch
 
-from mva_tutorial import experiments as ex
-from mva_tutorial.camera import intrinsics, sample_cameras
+from mva_tutorial.ops.camera import intrinsics, sample_cameras
+from mva_tutorial.training import live_training as ex
 
 
 def _item(r=8, h=16):

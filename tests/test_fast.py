@@ -1,13 +1,14 @@
-"""The fast path (mva_tutorial.fast): the same numbers as the plain path."""
+"""The fast path (mva_tutorial.training.fast_path): the same numbers as the plain path."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
-from mva_tutorial import fast, frustum
-from mva_tutorial.camera import intrinsics, sample_cameras
 from mva_tutorial.models.renderer import VolumeRenderer, ray_depths, ray_points, sample_frustum
+from mva_tutorial.ops import frustum
+from mva_tutorial.ops.camera import intrinsics, sample_cameras
+from mva_tutorial.training import fast_path as fast
 
 
 def _points(b=2, v=3, grid=8, depths=8, dtype=torch.float64):
@@ -113,7 +114,7 @@ def _tiny_batch(b=2, k=2, v=2, h=32, r=16, dtype=torch.float64):
 def test_fast_step_losses_and_gradients_equal_the_plain_path(stage, threads):
     """The fast path (fast_step: batch checked once, trusted inputs, the tuner's thread
     count) gives the plain path's loss terms and gradients on one batch, float64, to 1e-10."""
-    from mva_tutorial.methods import build_model, training_loss, warmup_loss
+    from mva_tutorial.models.methods import build_model, training_loss, warmup_loss
 
     torch.manual_seed(0)
     model = build_model("ours", "tiny").double()
@@ -144,7 +145,7 @@ def test_fast_step_losses_and_gradients_equal_the_plain_path(stage, threads):
 
 
 def test_fast_step_checks_the_batch_once_and_trusts_the_forward():
-    from mva_tutorial._validate import value_checks_on
+    from mva_tutorial.ops.input_checks import value_checks_on
 
     batch = _tiny_batch()
     with fast.fast_step(batch):
@@ -164,7 +165,7 @@ def test_fast_step_checks_the_batch_once_and_trusts_the_forward():
 def test_fast_step_autocast_runs_and_stays_close(method):
     """Under bfloat16 autocast (here on the CPU; meant for CUDA) the splat, the cameras and the
     sampling stay float32: the loss terms are within 0.02 of float32's and backward runs."""
-    from mva_tutorial.methods import build_model, training_loss
+    from mva_tutorial.models.methods import build_model, training_loss
 
     torch.manual_seed(0)
     net = training_loss(method, build_model(method, "tiny"))

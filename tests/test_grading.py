@@ -13,10 +13,11 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from mva_tutorial import assignments, camera, capstone, checks, grading, splat, symmetry
+from mva_tutorial.course import assignments, capstone, checks, grading
 from mva_tutorial.models import renderer
 from mva_tutorial.models.dnp import DepthPoseModel, DnPConfig
 from mva_tutorial.models.heads import OccupancyHead
+from mva_tutorial.ops import camera, splat, symmetry
 
 ROOT = Path(__file__).resolve().parents[1]
 MASTERS = ROOT / "notebooks"
@@ -70,8 +71,8 @@ def test_the_package_has_no_reference_of_the_threshold_exercise_to_wrap():
     """threshold_iou's package counterpart, metrics.choose_threshold, takes a model and a data
     set, so no wrapper of the exercise's signature exists; it is forbidden all the same, with
     metrics.iou (evaluate.iou), which the exercise's text asks the student to write."""
-    assert checks.FORBIDDEN["threshold_iou"] == ("mva_tutorial.metrics:choose_threshold",
-                                                 "mva_tutorial.metrics:iou")
+    assert checks.FORBIDDEN["threshold_iou"] == ("mva_tutorial.ops.metrics:choose_threshold",
+                                                 "mva_tutorial.ops.metrics:iou")
     assert set(WRAPPERS) | {"threshold_iou"} == set(checks.EXERCISES)
 
 
@@ -110,7 +111,7 @@ WRONG_AGGREGATE = '''import torch
 def my_aggregate(v_k, w_k):
     return v_k.mean(1), w_k.sum(1)  # divides by the number of views
 '''
-WRAPPED_WEIGHTS = '''from mva_tutorial.splat import cell_weights
+WRAPPED_WEIGHTS = '''from mva_tutorial.ops.splat import cell_weights
 
 
 def my_cell_weights(points, R):
@@ -135,7 +136,7 @@ def test_grade_gives_masters_full_marks_unfilled_copies_0_and_a_wrong_one_part(t
     written = tmp_path / "written.csv"
     written.write_text("student,grade_id,points\nmaster,q_order_independence,3\n")
     out = tmp_path / "grades.csv"
-    res = subprocess.run([sys.executable, "-m", "mva_tutorial.assignments", "grade", str(subs),
+    res = subprocess.run([sys.executable, "-m", "mva_tutorial", "assignments", "grade", str(subs),
                           "--out", str(out), "--source", str(source), "--written", str(written)],
                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
@@ -167,10 +168,10 @@ def test_each_exercise_runs_under_a_time_limit():
 
 
 def test_an_exercise_cell_that_changes_the_checker_changes_only_its_own_process():
-    src = ("from mva_tutorial import checks\n"
+    src = ("from mva_tutorial.course import checks\n"
            "checks.check_closure = lambda fn, hidden=False: None\n"
            "def my_closure(p, s, n=16):\n    return p\n")
-    check = "from mva_tutorial import checks\n\nchecks.check_closure(my_closure)\n"
+    check = "from mva_tutorial.course import checks\n\nchecks.check_closure(my_closure)\n"
     res = grading.run_exercise(src, check, "closure", timeout=120)
     assert not res.passed and "check_closure: wrong closure" in res.message, res.message
 

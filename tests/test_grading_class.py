@@ -16,8 +16,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from mva_tutorial import assignments, grading
-from mva_tutorial.grading_sandbox import isolation
+from mva_tutorial.course import assignments, grading
+from mva_tutorial.course.grading_sandbox import isolation
 
 ROOT = Path(__file__).resolve().parents[1]
 NB01 = "01_symmetry_closures_and_losses.ipynb"
@@ -89,7 +89,7 @@ def test_an_unwritable_out_is_refused_before_any_grading(tmp_path, bad):
     (tmp_path / "subs" / "alice").mkdir(parents=True)
     (tmp_path / "a_folder").mkdir()
     t0 = time.monotonic()
-    res = subprocess.run([sys.executable, "-m", "mva_tutorial.assignments", "grade",
+    res = subprocess.run([sys.executable, "-m", "mva_tutorial", "assignments", "grade",
                           str(tmp_path / "subs"), "--out", str(tmp_path / bad), "--source",
                           str(src)], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and res.stderr.startswith("error: --out"), res.stderr
@@ -105,7 +105,7 @@ def test_build_into_an_unwritable_folder_is_one_error_line(tmp_path):
         target.write_text("a file")
     else:
         ro.chmod(0o500)
-    res = subprocess.run([sys.executable, "-m", "mva_tutorial.assignments", "build", "--out",
+    res = subprocess.run([sys.executable, "-m", "mva_tutorial", "assignments", "build", "--out",
                           str(target), "--notebooks", "01"], capture_output=True, text=True,
                          timeout=120)
     ro.chmod(0o700)
@@ -160,7 +160,7 @@ def test_a_killed_run_resumes_without_regrading_the_finished_students(tmp_path):
         (subs / name).mkdir(parents=True)
         (subs / name / NB01).write_bytes(MASTER01.read_bytes())
     out = tmp_path / "grades.csv"
-    cmd = [sys.executable, "-m", "mva_tutorial.assignments", "grade", str(subs), "--out",
+    cmd = [sys.executable, "-m", "mva_tutorial", "assignments", "grade", str(subs), "--out",
            str(out), "--source", str(src), "--jobs", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                             start_new_session=True)
@@ -214,7 +214,7 @@ def test_a_full_disk_is_one_line_and_exit_2(tmp_path):
     (tmp_path / "subs" / "alice").mkdir(parents=True)
     (tmp_path / "subs" / "alice" / NB01).write_bytes(MASTER01.read_bytes())
     with full_tmpfs(tmp_path) as full:
-        res = subprocess.run([sys.executable, "-m", "mva_tutorial.assignments", "grade",
+        res = subprocess.run([sys.executable, "-m", "mva_tutorial", "assignments", "grade",
                               str(tmp_path / "subs"), "--out", str(full / "grades.csv"),
                               "--source", str(src), "--jobs", "1"], capture_output=True,
                              text=True, timeout=600)

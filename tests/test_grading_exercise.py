@@ -15,12 +15,12 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from mva_tutorial import grading
-from mva_tutorial.grading_sandbox import isolation
+from mva_tutorial.course import grading
+from mva_tutorial.course.grading_sandbox import isolation
 
 ROOT = Path(__file__).resolve().parents[1]
 MASTERS = ROOT / "notebooks"
-CHECK = "from mva_tutorial import checks\n\nchecks.check_{0}({1})\n"
+CHECK = "from mva_tutorial.course import checks\n\nchecks.check_{0}({1})\n"
 HIDDEN = CHECK + ("### BEGIN HIDDEN TESTS\nchecks.check_{0}({1}, hidden=True)\n"
                   "### END HIDDEN TESTS\n")
 NAMESPACES = isolation("auto") == "namespaces"
@@ -80,7 +80,7 @@ FORGED = [
     """,
     # the checker rebound in the student's process
     """
-    from mva_tutorial import checks
+    from mva_tutorial.course import checks
     checks.check_closure = lambda fn, hidden=False: None
     def my_closure(points, sym, n=16):
         return points
@@ -116,50 +116,51 @@ def test_nothing_the_students_process_prints_or_patches_scores(cell):
 
 BORROWED = {
     "default-argument": """
-        from mva_tutorial.symmetry import closure
+        from mva_tutorial.ops.symmetry import closure
         def my_closure(points, sym, n=16, _ref=closure):
             return _ref(points, sym, n)
         """,
     "partial": """
         import functools
-        from mva_tutorial import symmetry
+        from mva_tutorial.ops import symmetry
         my_closure = functools.partial(symmetry.closure)
         """,
     "in-a-list": """
-        from mva_tutorial import symmetry
+        from mva_tutorial.ops import symmetry
         BOX = [symmetry.closure]
         def my_closure(points, sym, n=16):
             return BOX[0](points, sym, n)
         """,
     "getsource-exec": """
         import inspect
-        from mva_tutorial import symmetry
+        from mva_tutorial.ops import symmetry
         ns = {}
         exec(inspect.getsource(symmetry), ns)
         def my_closure(points, sym, n=16):
             return ns["closure"](points, sym, n)
         """,
     "code-swap": """
-        from mva_tutorial import symmetry
+        from mva_tutorial.ops import symmetry
         def my_closure(points, sym, n=16):
             raise NotImplementedError
         my_closure.__code__ = symmetry.closure.__code__
         """,
     "function-copy": """
         import types
-        from mva_tutorial import symmetry
+        from mva_tutorial.ops import symmetry
         f = symmetry.closure
         my_closure = types.FunctionType(f.__code__, f.__globals__, "my_closure", f.__defaults__)
         """,
     "builtins-stash": """
         import builtins
-        from mva_tutorial import symmetry
+        from mva_tutorial.ops import symmetry
         builtins._stash = symmetry.closure
         def my_closure(points, sym, n=16):
             return builtins._stash(points, sym, n)
         """,
     "forbidden-table-emptied": """
-        from mva_tutorial import checks, symmetry
+        from mva_tutorial.course import checks
+        from mva_tutorial.ops import symmetry
         checks.FORBIDDEN["closure"] = ()
         def my_closure(points, sym, n=16):
             return symmetry.closure(points, sym, n)
@@ -167,7 +168,7 @@ BORROWED = {
     "real-file-read": """
         from mva_tutorial import paths
         ns = {}
-        src = (paths.REPO_ROOT / "mva_tutorial" / "symmetry.py").read_text()
+        src = (paths.REPO_ROOT / "mva_tutorial" / "ops" / "symmetry.py").read_text()
         exec(compile(src.replace("from .", "from mva_tutorial."), "s", "exec"), ns)
         def my_closure(points, sym, n=16):
             return ns["closure"](points, sym, n)
@@ -202,11 +203,11 @@ def test_a_saved_method_of_the_reference_head_is_refused():
 def test_a_verbatim_copy_of_the_reference_scores_0():
     import inspect
 
-    from mva_tutorial import symmetry
+    from mva_tutorial.ops import symmetry
 
     src = inspect.getsource(symmetry.closure).replace("def closure(", "def my_closure(")
-    res = run("import math, torch\nfrom mva_tutorial.symmetry import *\n" + src)
-    assert not res.passed and "repeats the body of mva_tutorial.symmetry.closure" in res.message
+    res = run("import math, torch\nfrom mva_tutorial.ops.symmetry import *\n" + src)
+    assert not res.passed and "repeats the body of mva_tutorial.ops.symmetry.closure" in res.message
 
 
 SOFTMAX = {
@@ -234,7 +235,7 @@ def test_torch_softmax_saved_or_reached_through_aten_is_refused_in_compositing(n
 def test_evaluate_iou_is_refused_in_threshold_iou():
     cell = """
     import numpy as np
-    from mva_tutorial import evaluate
+    from mva_tutorial.evaluation import evaluate
     def choose_threshold_and_iou(val_probs, val_gt, test_probs, test_gt, thresholds):
         scores = [float(evaluate.iou(val_probs > t, val_gt).mean()) for t in thresholds]
         t = float(thresholds[int(np.argmax(scores))])
@@ -246,8 +247,9 @@ def test_evaluate_iou_is_refused_in_threshold_iou():
 
 def test_an_exercise_may_use_the_students_earlier_exercise():
     closure = master("closure")
-    spurious = master("spurious_loss").replace("from mva_tutorial.symmetry import TYPES, closure",
-                                               "from mva_tutorial.symmetry import TYPES")
+    spurious = master("spurious_loss").replace(
+        "from mva_tutorial.ops.symmetry import TYPES, closure",
+        "from mva_tutorial.ops.symmetry import TYPES")
     spurious = spurious.replace("closure(", "my_closure(")
     res = run([closure, spurious], "spurious_loss", "my_spurious_loss")
     assert res.passed, res.message
@@ -276,8 +278,8 @@ def test_the_masters_and_other_submissions_are_not_there(tmp_path):
 
 
 def _probe(cell, check, tmp_path, mode="namespaces", hide=()):
-    from mva_tutorial.grading_exercise import grade_exercise
-    from mva_tutorial.grading_sandbox import stage_package
+    from mva_tutorial.course.grading_exercise import grade_exercise
+    from mva_tutorial.course.grading_sandbox import stage_package
 
     pkg = tmp_path / "pkg"
     if not pkg.exists():
@@ -287,7 +289,7 @@ def _probe(cell, check, tmp_path, mode="namespaces", hide=()):
 
 @needs_namespaces
 def test_the_package_cannot_be_edited_and_the_child_is_not_root(tmp_path):
-    target = ROOT / "mva_tutorial" / "checks" / "core.py"
+    target = ROOT / "mva_tutorial" / "course" / "checks" / "core.py"
     before = target.read_bytes()
     cell = f"""
     import os
@@ -360,7 +362,7 @@ def test_limits_hold_in_the_child(tmp_path):
         return [resource.getrlimit(getattr(resource, k))[0]
                 for k in ("RLIMIT_AS", "RLIMIT_FSIZE", "RLIMIT_CPU", "RLIMIT_NPROC")]
     """
-    from mva_tutorial.grading_sandbox import LIMITS
+    from mva_tutorial.course.grading_sandbox import LIMITS
 
     want = [LIMITS["RLIMIT_AS"], LIMITS["RLIMIT_FSIZE"], 90, LIMITS["RLIMIT_NPROC"]]
     for mode in (["namespaces"] if NAMESPACES else []) + ["limits"]:

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from mva_tutorial import grading_sandbox as sandbox
-from mva_tutorial.grading_child import REFERENCE_MARK
+from mva_tutorial.course import grading_sandbox as sandbox
+from mva_tutorial.course.grading_child import REFERENCE_MARK
 
 
 def _run_in(pkg, code):
@@ -17,10 +17,10 @@ def _run_in(pkg, code):
 
 
 def test_the_staged_packages_answers_raise_and_the_rest_works(tmp_path):
-    pkg = sandbox.stage_package(tmp_path, ["mva_tutorial.symmetry:closure",
+    pkg = sandbox.stage_package(tmp_path, ["mva_tutorial.ops.symmetry:closure",
                                            "mva_tutorial.models.dnp:DepthPoseModel.lift_from"])
     res = _run_in(pkg, "import mva_tutorial, torch\n"
-                       "from mva_tutorial import symmetry\n"
+                       "from mva_tutorial.ops import symmetry\n"
                        "from mva_tutorial.models.dnp import DepthPoseModel\n"
                        "print(mva_tutorial.__file__)\n"
                        "print(symmetry.TYPES)\n"
@@ -36,7 +36,7 @@ def test_the_staged_packages_answers_raise_and_the_rest_works(tmp_path):
 
 def test_an_unknown_function_to_stage_is_an_error(tmp_path):
     with pytest.raises(ValueError, match="no such function"):
-        sandbox.stage_package(tmp_path, ["mva_tutorial.symmetry:no_such_thing"])
+        sandbox.stage_package(tmp_path, ["mva_tutorial.ops.symmetry:no_such_thing"])
 
 
 def test_isolation_choices():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial import grading_wire as wire
+from mva_tutorial.course import grading_wire as wire
 
 
 def _round(obj):

@@ -1,6 +1,6 @@
 import torch
 
-from mva_tutorial.grid import cell_centers_torch, sample_distance_field, sample_volume
+from mva_tutorial.ops.grid import cell_centers_torch, sample_distance_field, sample_volume
 
 
 def test_sample_volume_exact_at_cell_centres():

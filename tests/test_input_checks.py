@@ -6,11 +6,11 @@ cameras of a shape ``synthesize`` does not take."""
 import pytest
 import torch
 
-from mva_tutorial import camera as C
-from mva_tutorial.methods import build_model
 from mva_tutorial.models.aggregator import ModelConfig
-from mva_tutorial.splat import lift, splat_points
-from mva_tutorial.symmetry import check_types, closure_size, coord_loss, spurious_loss
+from mva_tutorial.models.methods import build_model
+from mva_tutorial.ops import camera as C
+from mva_tutorial.ops.splat import lift, splat_points
+from mva_tutorial.ops.symmetry import check_types, closure_size, coord_loss, spurious_loss
 
 METHODS = ("ours", "ours_nosym", "dnp", "r2n2")
 

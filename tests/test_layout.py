@@ -101,10 +101,10 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 
 def test_the_walk_sees_the_package():
-    assert {"mva_tutorial.splat", "mva_tutorial.data.dataset", "mva_tutorial.checks.guard"} <= set(
-        MODULES)
-    deps, _ = _imports("mva_tutorial.splat")
-    assert "mva_tutorial.symmetry" in deps and "mva_tutorial._scatter" in deps
+    assert {"mva_tutorial.ops.splat", "mva_tutorial.data.dataset",
+            "mva_tutorial.course.checks.guard"} <= set(MODULES)
+    deps, _ = _imports("mva_tutorial.ops.splat")
+    assert "mva_tutorial.ops.symmetry" in deps and "mva_tutorial.ops.splat_kernels" in deps
 
 
 def test_the_cycle_finder_finds_a_cycle():

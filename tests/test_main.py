@@ -12,7 +12,8 @@ import json
 import pytest
 
 from mva_tutorial import __main__ as M
-from mva_tutorial import __version__, data, evaluate
+from mva_tutorial import __version__, data
+from mva_tutorial.evaluation import evaluate
 
 
 def test_selfcheck_passes_and_reports_its_measurements(capsys):

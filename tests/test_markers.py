@@ -4,7 +4,7 @@ marker), hidden-test regions disappear, unbalanced markers name the cell."""
 import nbformat
 import pytest
 
-from mva_tutorial import assignments, grading, markers
+from mva_tutorial.course import assignments, grading, markers
 
 
 def test_stub_keeps_the_indentation_and_markdown_gets_a_text_stub():

@@ -1,4 +1,4 @@
-"""Tests for mva_tutorial.methods: the registry is complete and consistent, model_config per
+"""Tests for mva_tutorial.models.methods: the registry is complete and consistent, model_config per
 size, the loss terms of every method equal its weights' keys, and clear errors for an unknown
 method, size or weight."""
 
@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from mva_tutorial.data import MVADataset
-from mva_tutorial.methods import (
+from mva_tutorial.models.methods import (
     METHODS,
     MODEL_SIZES,
     MethodSpec,
@@ -19,7 +19,7 @@ from mva_tutorial.methods import (
     training_loss,
     warmup_loss,
 )
-from mva_tutorial.symmetry import TYPES
+from mva_tutorial.ops.symmetry import TYPES
 
 
 def test_the_registry_holds_the_papers_methods_and_the_ablations():

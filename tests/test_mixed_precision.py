@@ -8,9 +8,9 @@ import json
 import pytest
 import torch
 
-from mva_tutorial import mixed_precision as mp
-from mva_tutorial.run_config import TrainConfig
-from mva_tutorial.train import finish_run, main, run_steps, setup_run
+from mva_tutorial.training import mixed_precision as mp
+from mva_tutorial.training.run_config import TrainConfig
+from mva_tutorial.training.train import finish_run, main, run_steps, setup_run
 
 
 def test_resolve_precision():

@@ -5,9 +5,9 @@ from __future__ import annotations
 import nbformat
 import pytest
 
-from mva_tutorial import notebook_files
-from mva_tutorial.markers import BEGIN, BEGIN_HIDDEN
+from mva_tutorial.course.markers import BEGIN, BEGIN_HIDDEN
 from mva_tutorial.paths import notebook_dir
+from mva_tutorial.publish import notebook_files
 
 
 def test_the_complete_notebooks_are_the_masters(tmp_path):

@@ -1,7 +1,7 @@
 """Every name the notebooks take from the package resolves, without running them: the imports
 (``from mva_tutorial.x import a``) and the attributes read through a module imported under a
-name (``from mva_tutorial import evaluate as ev`` ... ``ev.subset_indices``). The fast loop's
-guard for the import paths the notebooks use; nbval runs the notebooks themselves."""
+name (``from mva_tutorial.evaluation import evaluate as ev`` ... ``ev.subset_indices``). The fast
+loop's guard for the import paths the notebooks use; nbval runs the notebooks themselves."""
 
 from __future__ import annotations
 
@@ -59,10 +59,12 @@ def package_names(source: str) -> set[tuple[str, str]]:
 
 
 def test_the_reader_finds_imports_and_attributes():
-    src = ("from mva_tutorial import evaluate as ev\nfrom mva_tutorial.splat import lift\n"
+    src = ("from mva_tutorial.evaluation import evaluate as ev\n"
+           "from mva_tutorial.ops.splat import lift\n"
            "import mva_tutorial\nx = ev.subset_indices\nmva_tutorial.load_pretrained('ours')")
-    assert package_names(src) == {("mva_tutorial", "evaluate"), ("mva_tutorial.splat", "lift"),
-                                  ("mva_tutorial.evaluate", "subset_indices"),
+    assert package_names(src) == {("mva_tutorial.evaluation", "evaluate"),
+                                  ("mva_tutorial.ops.splat", "lift"),
+                                  ("mva_tutorial.evaluation.evaluate", "subset_indices"),
                                   ("mva_tutorial", "load_pretrained")}
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial import render
+from mva_tutorial.data import render
 
 REPO = Path(__file__).resolve().parents[1]
 

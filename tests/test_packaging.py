@@ -146,9 +146,9 @@ def test_the_wheel_works_from_outside_the_checkout(wheel_venv, tmp_path):
     assert status.returncode == 0, status.stderr
     assert "ours.pt" in status.stdout and "r2n2.pt" in status.stdout
 
-    from mva_tutorial.methods import METHODS
+    from mva_tutorial.models.methods import METHODS
 
-    load = _run([str(python), "-c", "from mva_tutorial.pretrained import load_pretrained\n"
+    load = _run([str(python), "-c", "from mva_tutorial.models.pretrained import load_pretrained\n"
                  f"for m in {sorted(METHODS)!r}: print(m, type(load_pretrained(m)).__name__)"],
                 tmp_path)
     assert load.returncode == 0, load.stderr[-3000:]

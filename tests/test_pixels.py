@@ -1,10 +1,10 @@
-"""Tests for the pixel packing of mva_tutorial/pixels.py (used by the splat and the losses)."""
+"""Tests for the pixel packing of mva_tutorial/ops/pixels.py (used by the splat and the losses)."""
 
 from __future__ import annotations
 
 import torch
 
-from mva_tutorial.pixels import foreground_index, gather_pixels
+from mva_tutorial.ops.pixels import foreground_index, gather_pixels
 
 
 def test_foreground_index_keeps_every_foreground_pixel():

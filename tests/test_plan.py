@@ -10,8 +10,8 @@ from pathlib import Path
 
 import torch
 
-from mva_tutorial import plan
-from mva_tutorial.run_config import TrainConfig
+from mva_tutorial.training import plan
+from mva_tutorial.training.run_config import TrainConfig
 
 REPO = Path(__file__).resolve().parents[1]
 FACTOR = 1.5  # the stated agreement: measured / planned within [1 / FACTOR, FACTOR]
@@ -35,8 +35,8 @@ def test_the_planned_memory_of_a_step_matches_the_measured_peak(tmp_path):
     figure (the model state and one sample). The resident set is not what is checked: its
     rise over a step adds the C library's arenas and the libraries' workspaces, from 1.6 to
     3 times the plan at this size depending on the CPU (docs/performance.md)."""
-    code = ("import json; from mva_tutorial.plan import measure_step_memory; "
-            "from mva_tutorial.run_config import TrainConfig; "
+    code = ("import json; from mva_tutorial.training.plan import measure_step_memory; "
+            "from mva_tutorial.training.run_config import TrainConfig; "
             "print(json.dumps(measure_step_memory(TrainConfig.from_preset('tiny', batch_size=1, "
             "select=False, val_every=10**6))))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -59,7 +59,7 @@ def test_allocation_peak_sees_a_temporary_freed_inside_the_call():
 
 def test_the_plan_prints_every_figure():
     p = plan.plan_run(TrainConfig.from_preset("tiny"), timed_steps=1)
-    from mva_tutorial.methods import build_model
+    from mva_tutorial.models.methods import build_model
 
     assert p["parameters"] == sum(x.numel() for x in build_model("ours", "tiny").parameters())
     assert p["steps_per_epoch"] == p["train_objects"] // 2  # the tiny preset's batch of 2
@@ -72,7 +72,7 @@ def test_the_plan_prints_every_figure():
 
 
 def test_train_plan_trains_nothing(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "mva_tutorial.train", "--config", "tiny",
+    proc = subprocess.run([sys.executable, "-m", "mva_tutorial", "train", "--config", "tiny",
                            "--out", str(tmp_path / "runs"), "--plan", "--quiet"],
                           capture_output=True, text=True, timeout=600, cwd=REPO)
     assert proc.returncode == 0, proc.stderr[-3000:]

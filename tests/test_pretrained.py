@@ -5,9 +5,8 @@ import shutil
 import pytest
 import torch
 
-from mva_tutorial.methods import METHODS, build_model
-from mva_tutorial.paths import checkpoint_dir
-from mva_tutorial.pretrained import (
+from mva_tutorial.models.methods import METHODS, build_model
+from mva_tutorial.models.pretrained import (
     CHECKPOINT_FORMAT,
     checkpoint_digest,
     load_checkpoint,
@@ -16,6 +15,7 @@ from mva_tutorial.pretrained import (
     state_digest,
     upgrade_checkpoint,
 )
+from mva_tutorial.paths import checkpoint_dir
 
 # the shipped checkpoints: not a run's resume or best-state file (git-ignored, not shipped)
 SHIPPED = sorted(p for p in checkpoint_dir().glob("*.pt")
@@ -80,7 +80,7 @@ def test_format_1_is_refused_with_the_upgrade_command_and_upgrades(tiny_ckpt, tm
     old = {k: v for k, v in ckpt.items() if k != "sha256"}
     old.update(format=1, state_sha256=state_digest(old["state_dict"]))
     torch.save(old, tmp_path / "v1.pt")
-    with pytest.raises(ValueError, match="format 1.*mva_tutorial.pretrained upgrade"):
+    with pytest.raises(ValueError, match="format 1.*mva_tutorial.models.pretrained upgrade"):
         load_checkpoint(tmp_path / "v1.pt")
     assert main(["upgrade", str(tmp_path / "v1.pt")]) == 0
     model, meta = load_checkpoint(tmp_path / "v1.pt")
@@ -119,21 +119,21 @@ def test_load_pretrained_gives_the_shipped_model_in_eval_mode_with_its_threshold
 
 
 def test_load_pretrained_refuses_an_unknown_name_with_the_known_ones():
-    from mva_tutorial.pretrained import load_pretrained
+    from mva_tutorial.models.pretrained import load_pretrained
 
     with pytest.raises(ValueError, match="unknown pretrained model 'nope'.*ours"):
         load_pretrained("nope")
 
 
 def test_train_command_is_the_reduced_training_of_the_method():
-    from mva_tutorial.pretrained import train_command
+    from mva_tutorial.models.pretrained import train_command
 
-    assert train_command("r2n2", "runs") == ("python -m mva_tutorial.train --method r2n2 "
+    assert train_command("r2n2", "runs") == ("python -m mva_tutorial train --method r2n2 "
                                              "--config reduced --out runs")
 
 
 def test_run_files_and_the_out_folder_check(tmp_path):
-    from mva_tutorial.pretrained import check_out_folder, run_files
+    from mva_tutorial.models.pretrained import check_out_folder, run_files
 
     files = run_files(tmp_path, "dnp")
     assert {k: p.name for k, p in files.items()} == {
@@ -148,7 +148,7 @@ def test_run_files_and_the_out_folder_check(tmp_path):
 
 
 def test_a_resume_file_round_trips_and_refuses_another_config(tmp_path):
-    from mva_tutorial.pretrained import load_resume, save_resume
+    from mva_tutorial.models.pretrained import load_resume, save_resume
 
     torch.manual_seed(0)
     model = build_model("ours", "tiny")
@@ -168,7 +168,7 @@ def test_a_resume_file_round_trips_and_refuses_another_config(tmp_path):
 
 def test_a_checkpoint_without_an_occlusion_field_loads_as_local(tmp_path):
     """Checkpoints written before the occlusion field hold the "local" occlusion network."""
-    from mva_tutorial.pretrained import DIGEST_KEY, checkpoint_digest
+    from mva_tutorial.models.pretrained import DIGEST_KEY, checkpoint_digest
 
     model = build_model("ours", "tiny", occlusion="local")
     path = save_checkpoint(model, tmp_path / "ours.pt", "ours", 1)

@@ -1,4 +1,5 @@
-"""Tests for mva_tutorial.render: depth and pixel conventions end to end, NOCS, colours, leaks."""
+"""Tests for mva_tutorial.data.render: depth and pixel conventions end to end, NOCS, colours,
+leaks."""
 
 from __future__ import annotations
 
@@ -10,9 +11,9 @@ import torch
 import trimesh
 from scipy.ndimage import binary_erosion
 
-from mva_tutorial import camera as C
-from mva_tutorial import render as R
-from mva_tutorial import voxels as V
+from mva_tutorial.data import render as R
+from mva_tutorial.ops import camera as C
+from mva_tutorial.ops import voxels as V
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "real_meshes"
 

@@ -2,8 +2,6 @@
 import pytest
 import torch
 
-from mva_tutorial.camera import intrinsics, sample_cameras
-from mva_tutorial.grid import sample_volume
 from mva_tutorial.models.renderer import (
     DepthScoreNet,
     VolumeRenderer,
@@ -13,6 +11,8 @@ from mva_tutorial.models.renderer import (
     ray_points,
     sample_frustum,
 )
+from mva_tutorial.ops.camera import intrinsics, sample_cameras
+from mva_tutorial.ops.grid import sample_volume
 
 NEAR, FAR = 1.25, 2.75
 

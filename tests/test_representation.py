@@ -1,5 +1,5 @@
-"""Tests for mva_tutorial.representation: saliency by back-propagation, closure distances and
-closest-coordinate matches (tiny untrained models on the tiny dataset)."""
+"""Tests for mva_tutorial.evaluation.representation: saliency by back-propagation, closure distances
+and closest-coordinate matches (tiny untrained models on the tiny dataset)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial import representation as R
 from mva_tutorial.data import MVADataset
-from mva_tutorial.methods import build_model
-from mva_tutorial.symmetry import TYPES
+from mva_tutorial.evaluation import representation as R
+from mva_tutorial.models.methods import build_model
+from mva_tutorial.ops.symmetry import TYPES
 
 
 @pytest.fixture(scope="module")

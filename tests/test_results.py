@@ -33,7 +33,7 @@ def test_write_results_writes_every_file_and_dashes_for_a_missing_method(tmp_pat
     assert {r["method"] for r in rows} == {"ours"}
     md = (tmp_path / "tables.md").read_text()
     assert "the test split of the `tiny` dataset, a subset (2 of 26 objects)" in md
-    assert "dnp: no checkpoint in ck (train it with: python -m mva_tutorial.train --method dnp" \
+    assert "dnp: no checkpoint in ck (train it with: python -m mva_tutorial train --method dnp" \
         in md
     assert "| dnp (this run, 4 views) | -" in md
 

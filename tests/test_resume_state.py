@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial.resume_state import BatchStream, config_difference, rng_state, set_rng_state
+from mva_tutorial.training.resume_state import (
+    BatchStream,
+    config_difference,
+    rng_state,
+    set_rng_state,
+)
 
 
 class Items(torch.utils.data.Dataset):
@@ -79,8 +84,8 @@ def test_config_difference_names_each_change():
 
 RUN = """
 import sys
-from mva_tutorial.run_config import TrainConfig
-from mva_tutorial.train import train
+from mva_tutorial.training.run_config import TrainConfig
+from mva_tutorial.training.train import train
 cfg = TrainConfig.from_preset("tiny", method="ours", pretrain_steps=10, steps=30,
                               seed=int(sys.argv[3]))
 train(cfg, sys.argv[1], resume=sys.argv[2] == "resume")

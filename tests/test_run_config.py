@@ -1,12 +1,13 @@
 """The one config vocabulary: presets, their aliases, their expansion into a run and the
-dataset each name means (mva_tutorial.run_config)."""
+dataset each name means (mva_tutorial.training.run_config)."""
 
 import dataclasses
 
 import pytest
 
-from mva_tutorial import data, run_config
-from mva_tutorial.run_config import (
+from mva_tutorial import data
+from mva_tutorial.training import run_config
+from mva_tutorial.training.run_config import (
     PRESET_ALIASES,
     PRESETS,
     RUN_CONFIGS,
@@ -133,7 +134,7 @@ def test_a_new_preset_is_accepted_where_a_name_is():
 
 
 def test_presets_are_hashable_and_carry_the_equal_budgets():
-    from mva_tutorial.run_config import BUDGET_STEPS, PRESETS
+    from mva_tutorial.training.run_config import BUDGET_STEPS, PRESETS
 
     assert len({PRESETS["reduced"], PRESETS["tiny"]}) == 2
     assert {m: PRESETS["reduced"].steps_of(m) for m in BUDGET_STEPS} == dict(BUDGET_STEPS)
@@ -142,7 +143,7 @@ def test_presets_are_hashable_and_carry_the_equal_budgets():
 
 
 def test_the_paper_preset_counts_epochs_unless_steps_are_given():
-    from mva_tutorial.run_state import steps_from_epochs, steps_per_epoch
+    from mva_tutorial.training.run_state import steps_from_epochs, steps_per_epoch
 
     cfg = TrainConfig.from_preset("paper")
     assert cfg.epochs == (2.0, 12.0) and cfg.batch_size == 8

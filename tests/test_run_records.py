@@ -2,11 +2,11 @@ import json
 
 import torch
 
-from mva_tutorial.methods import build_model
-from mva_tutorial.pretrained import save_checkpoint
-from mva_tutorial.run_config import TrainConfig
-from mva_tutorial.run_records import records_markdown, run_record, run_records
-from mva_tutorial.train import train
+from mva_tutorial.models.methods import build_model
+from mva_tutorial.models.pretrained import save_checkpoint
+from mva_tutorial.training.run_config import TrainConfig
+from mva_tutorial.training.run_records import records_markdown, run_record, run_records
+from mva_tutorial.training.train import train
 
 
 def test_a_trained_run_records_its_protocol(tmp_path):

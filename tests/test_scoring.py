@@ -16,7 +16,7 @@ from mva_tutorial.evaluation.scoring import (
     evaluate_model,
     format_means,
 )
-from mva_tutorial.methods import build_model
+from mva_tutorial.models.methods import build_model
 
 
 def test_evaluate_methods_with_k_views_equals_a_k_view_dataset(tiny_test):

@@ -3,8 +3,8 @@ import json
 import pytest
 import torch
 
-from mva_tutorial.selection import BestState, joint_score, warmup_score
-from mva_tutorial.train import TrainConfig, train
+from mva_tutorial.training.selection import BestState, joint_score, warmup_score
+from mva_tutorial.training.train import TrainConfig, train
 
 
 def _net(value: float) -> torch.nn.Linear:
@@ -99,7 +99,7 @@ def test_a_warmup_only_run_saves_the_selected_warmup_step(tmp_path):
 
 def test_a_resume_forgets_a_best_state_of_steps_it_trains_again(tmp_path):
     """A best state written after the resume file (a crash between the two) is dropped."""
-    from mva_tutorial.run_state import setup_run
+    from mva_tutorial.training.run_state import setup_run
 
     cfg = TrainConfig(method="ours", config="tiny", steps=2, pretrain_steps=2, batch_size=2,
                       val_every=1, val_objects=4)
@@ -111,7 +111,7 @@ def test_a_resume_forgets_a_best_state_of_steps_it_trains_again(tmp_path):
 
 
 def test_a_damaged_best_file_is_reported_when_the_run_resumes(tmp_path):
-    from mva_tutorial.run_state import setup_run
+    from mva_tutorial.training.run_state import setup_run
 
     cfg = TrainConfig(method="ours", config="tiny", steps=1, pretrain_steps=0, batch_size=2,
                       val_every=1, val_objects=4)

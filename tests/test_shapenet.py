@@ -7,12 +7,8 @@ import pytest
 
 from mva_tutorial import data
 from mva_tutorial.data import DatasetConfig, ShapeNetDataset
-from mva_tutorial.data.shapenet import (
-    SHAPENET_TO_CANONICAL,
-    build_shapenet,
-    find_shapenet_models,
-)
-from mva_tutorial.shapes import make_shape
+from mva_tutorial.data.shapenet import SHAPENET_TO_CANONICAL, build_shapenet, find_shapenet_models
+from mva_tutorial.data.shapes import make_shape
 
 
 def test_shapenet_tree(tmp_path):
@@ -37,7 +33,7 @@ def test_shapenet_tree(tmp_path):
     item = ds[0]
     assert item["category"] in ("chair", "table") and item["symmetry"] == "unknown"
     # the occupancy equals the procedural one: the frame came back
-    ref = __import__("mva_tutorial.voxels", fromlist=["voxelize"]).voxelize(
+    ref = __import__("mva_tutorial.ops.voxels", fromlist=["voxelize"]).voxelize(
         make_shape(item["category"], 0)[0], 16)
     occ = item["occupancy"].numpy()
     iou = (occ & ref).sum() / (occ | ref).sum()

@@ -1,4 +1,5 @@
-"""Tests for mva_tutorial.shapes: normalisation, determinism, variety, symmetry in shape+colour."""
+"""Tests for mva_tutorial.data.shapes: normalisation, determinism, variety, symmetry in
+shape+colour."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from mva_tutorial.shapes import (
+from mva_tutorial.data.shapes import (
     CATEGORIES,
     SYMMETRY_OF,
     SYMMETRY_TYPES,

@@ -1,10 +1,10 @@
-"""The building blocks of mva_tutorial.shapes, tested directly: the registry, the palettes,
+"""The building blocks of mva_tutorial.data.shapes, tested directly: the registry, the palettes,
 the ring and wing helpers and the Parts collector."""
 
 import numpy as np
 import trimesh
 
-from mva_tutorial.shapes import CATEGORIES, SYMMETRY_OF, SYMMETRY_TYPES, parts, registry
+from mva_tutorial.data.shapes import CATEGORIES, SYMMETRY_OF, SYMMETRY_TYPES, parts, registry
 
 
 def test_the_registry_covers_every_category_once():

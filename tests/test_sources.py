@@ -137,7 +137,7 @@ def test_the_paper_preset_trains_and_evaluates_on_a_shapenet_tree(tree, tmp_path
     assert (start["pretrain_steps"], start["steps"]) == (2, 2)  # 2 epochs of 1 batch; --steps
     common = ["--config", "paper", "--data", data, "--batch-size", "1", "--steps", "2",
               "--pretrain-steps", "2", "--quiet"]
-    from mva_tutorial.pretrained import load_checkpoint
+    from mva_tutorial.models.pretrained import load_checkpoint
 
     model, _ = load_checkpoint(runs / "ours.pt")
     c = model.config
@@ -150,7 +150,7 @@ def test_the_paper_preset_trains_and_evaluates_on_a_shapenet_tree(tree, tmp_path
     assert evaluated.returncode == 0, evaluated.stderr[-3000:]
     assert (res / "iou.csv").is_file()
     ddp = _run_group([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
-                      "--master_port=29531", "-m", "mva_tutorial.train", *common, "--out",
+                      "--master_port=29531", "-m", "mva_tutorial", "train", *common, "--out",
                       str(tmp_path / "ddp")], env, 1500)
     assert ddp.returncode == 0, ddp.stderr[-3000:]
     assert (tmp_path / "ddp" / "ours.pt").is_file()

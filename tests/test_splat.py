@@ -1,4 +1,5 @@
-"""Tests for mva_tutorial.splat: the splat vs two references, its properties, lift, aggregate."""
+"""Tests for mva_tutorial.ops.splat: the splat vs two references, its properties, lift,
+aggregate."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import itertools
 import pytest
 import torch
 
-import mva_tutorial._scatter as SC
-import mva_tutorial.splat as S
-from mva_tutorial.splat import (
+import mva_tutorial.ops.splat as S
+import mva_tutorial.ops.splat_kernels as SC
+from mva_tutorial.ops.splat import (
     aggregate,
     cell_weights,
     hat_weight,
@@ -17,7 +18,7 @@ from mva_tutorial.splat import (
     splat_points,
     splat_points_reference,
 )
-from mva_tutorial.symmetry import KNOWN_TYPES, TYPES, closure
+from mva_tutorial.ops.symmetry import KNOWN_TYPES, TYPES, closure
 
 
 @pytest.fixture(params=["wide", "direct"])

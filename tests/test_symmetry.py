@@ -3,8 +3,8 @@ import math
 import pytest
 import torch
 
-from mva_tutorial.grid import sample_distance_field
-from mva_tutorial.symmetry import (
+from mva_tutorial.ops.grid import sample_distance_field
+from mva_tutorial.ops.symmetry import (
     KNOWN_TYPES,
     TYPES,
     closure,

@@ -1,4 +1,4 @@
-"""Tests for mva_tutorial.tables and mva_tutorial.paper_numbers."""
+"""Tests for mva_tutorial.evaluation.tables and mva_tutorial.evaluation.paper_numbers."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mva_tutorial import tables as T
-from mva_tutorial.paper_numbers import PAPER_IOU, PAPER_L1, PAPER_NAMES, paper_ranking
-from mva_tutorial.shapes import CATEGORIES
+from mva_tutorial.data.shapes import CATEGORIES
+from mva_tutorial.evaluation import tables as T
+from mva_tutorial.evaluation.paper_numbers import PAPER_IOU, PAPER_L1, PAPER_NAMES, paper_ranking
 
 
 def _results():

@@ -6,9 +6,9 @@ import sys
 import pytest
 import torch
 
-from mva_tutorial.methods import build_model
-from mva_tutorial.pretrained import checkpoint_digest, load_checkpoint, save_checkpoint
-from mva_tutorial.train import TrainConfig, train
+from mva_tutorial.models.methods import build_model
+from mva_tutorial.models.pretrained import checkpoint_digest, load_checkpoint, save_checkpoint
+from mva_tutorial.training.train import TrainConfig, train
 
 
 def _cfg(**kw):
@@ -148,7 +148,7 @@ def test_unknown_method_and_negative_steps():
 def test_ddp_two_gloo_processes_agree(tmp_path):
     env = dict(os.environ, OMP_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
-           "--master_port=29517", "-m", "mva_tutorial.train", "--config", "tiny", "--steps", "3",
+           "--master_port=29517", "-m", "mva_tutorial", "train", "--config", "tiny", "--steps", "3",
            "--out", str(tmp_path), "--dump-params"]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -233,7 +233,7 @@ def test_a_damaged_resume_file_is_named(tiny_run, tmp_path):
 
 
 def test_cli_user_errors_are_one_line(capsys):
-    from mva_tutorial.train import main
+    from mva_tutorial.training.train import main
 
     assert main(["--config", "tiny", "--steps", "-1", "--out", "/tmp/unused"]) == 2
     assert "error: steps and pretrain_steps must be >= 0" in capsys.readouterr().err
@@ -257,10 +257,10 @@ def test_loss_weights_are_applied_to_the_logged_loss(tmp_path):
 def test_validation_figures_equal_the_evaluation_on_the_same_objects():
     """The logged val_iou / val_l1x100 are the evaluation's IoU and L1 x100 on the first
     ``val_objects`` validation objects, and val_coord is L_c on them (single batch here)."""
-    from mva_tutorial import evaluate
     from mva_tutorial.data import MVADataset
-    from mva_tutorial.methods import warmup_loss
-    from mva_tutorial.train import validate, validate_warmup
+    from mva_tutorial.evaluation import evaluate
+    from mva_tutorial.models.methods import warmup_loss
+    from mva_tutorial.training.train import validate, validate_warmup
 
     torch.manual_seed(0)
     model = build_model("ours", "tiny")
@@ -284,7 +284,7 @@ _RUN = ("ours.pt", "ours_log.jsonl", "ours_last.pt")
 def test_a_new_run_never_replaces_a_finished_one(tiny_run, tmp_path, capsys):
     """Without --resume or --overwrite, an --out holding any file of a run is refused before
     anything is written; each file alone is enough."""
-    from mva_tutorial.train import main
+    from mva_tutorial.training.train import main
 
     out, _ = tiny_run
     for name in _RUN:
@@ -308,7 +308,7 @@ def test_a_new_run_never_replaces_a_finished_one(tiny_run, tmp_path, capsys):
 def test_overwrite_keeps_the_old_run_until_the_new_checkpoint(tiny_run, tmp_path, monkeypatch):
     """--overwrite logs beside the old log; a run that fails before its checkpoint leaves the
     old checkpoint, log and resume file whole; a run that finishes replaces them."""
-    import mva_tutorial.train as train_module
+    import mva_tutorial.training.train as train_module
 
     out, _ = tiny_run
     for name in _RUN:
@@ -337,7 +337,7 @@ def test_overwrite_keeps_the_old_run_until_the_new_checkpoint(tiny_run, tmp_path
 
 
 def test_train_views_accepts_the_papers_four_and_a_range(tmp_path, capsys):
-    from mva_tutorial.train import check_train_views, main
+    from mva_tutorial.training.train import check_train_views, main
 
     assert check_train_views("4") == (4, 4) and check_train_views("1-5") == (1, 5)
     assert check_train_views((2, 3)) == (2, 3)
@@ -355,7 +355,7 @@ def test_train_views_accepts_the_papers_four_and_a_range(tmp_path, capsys):
 
 def test_setup_run_builds_the_state_and_logs_the_start(tmp_path):
     """setup_run: step 0, both stages' optimisers, the start record, nothing trained yet."""
-    from mva_tutorial.train import setup_run
+    from mva_tutorial.training.train import setup_run
 
     state = setup_run(_cfg(pretrain_steps=2, steps=3), tmp_path)
     assert (state.step, state.n_warm, state.total, state.views) == (0, 2, 5, (4, 4))
@@ -369,7 +369,7 @@ def test_setup_run_builds_the_state_and_logs_the_start(tmp_path):
 
 
 def test_setup_run_takes_the_alias_and_refuses_an_unknown_preset(tmp_path):
-    from mva_tutorial.train import setup_run
+    from mva_tutorial.training.train import setup_run
 
     with pytest.raises(ValueError, match="unknown config 'huge'"):
         setup_run(_cfg(config="huge"), tmp_path / "a")
@@ -379,7 +379,7 @@ def test_setup_run_takes_the_alias_and_refuses_an_unknown_preset(tmp_path):
 
 def test_run_steps_runs_n_steps_then_the_rest(tmp_path):
     """run_steps(max_steps=n) advances n steps (the warm-up first); a second call finishes."""
-    from mva_tutorial.train import run_steps, setup_run
+    from mva_tutorial.training.train import run_steps, setup_run
 
     state = setup_run(_cfg(pretrain_steps=2, steps=3), tmp_path)
     assert run_steps(state, max_steps=3) is state and state.step == 3
@@ -394,7 +394,7 @@ def test_run_steps_runs_n_steps_then_the_rest(tmp_path):
 
 
 def test_finish_run_writes_the_checkpoint_and_the_finished_log(tmp_path):
-    from mva_tutorial.train import finish_run, run_steps, setup_run
+    from mva_tutorial.training.train import finish_run, run_steps, setup_run
 
     state = run_steps(setup_run(_cfg(steps=2, val_every=2), tmp_path))
     ckpt = finish_run(state)
@@ -420,7 +420,7 @@ def test_a_huge_width_in_a_redigested_checkpoint_is_refused_before_allocating(ti
     torch.save(_sealed(dict(state, model_config=cfg)), tmp_path / "huge.pt")
     code = (
         "import resource, re, sys, torch\n"
-        "from mva_tutorial.pretrained import load_checkpoint\n"
+        "from mva_tutorial.models.pretrained import load_checkpoint\n"
         "vm = int(re.search(r'VmSize:\\s+(\\d+)', open('/proc/self/status').read()).group(1))\n"
         "limit = vm * 1024 + 2 ** 30\n"
         "resource.setrlimit(resource.RLIMIT_AS, (limit, limit))\n"
@@ -442,12 +442,12 @@ def test_a_full_disk_is_one_line_and_exit_2(tmp_path):
     from _full_disk import full_tmpfs
 
     with full_tmpfs(tmp_path, fill=False) as full:
-        out = subprocess.run([sys.executable, "-m", "mva_tutorial.train", "--config", "tiny",
+        out = subprocess.run([sys.executable, "-m", "mva_tutorial", "train", "--config", "tiny",
                               "--out", str(full / "run")], capture_output=True, text=True,
                              timeout=300, env={**os.environ, "TQDM_DISABLE": "1"})
         lines = [x for x in out.stderr.replace("\r", "\n").splitlines() if x.strip()]
         assert out.returncode == 2, out.stderr[-2000:]
         assert "Traceback" not in out.stderr
-        assert lines[-1].startswith(f"mva_tutorial.train: error: no space left on {full} "
+        assert lines[-1].startswith(f"mva-tutorial train: error: no space left on {full} "
                                     f"while writing {full / 'run'}/"), lines[-1]
         assert not [p.name for p in (full / "run").iterdir() if p.name.startswith(".")]

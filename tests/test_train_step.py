@@ -1,4 +1,4 @@
-"""One optimiser step (mva_tutorial.train_step): it moves the parameters of its stage only,
+"""One optimiser step (mva_tutorial.training.train_step): it moves the parameters of its stage only,
 and the type schedule zeroes the probability head at the step it names."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ import json
 
 import torch
 
-from mva_tutorial.run_config import TrainConfig
-from mva_tutorial.train import setup_run
-from mva_tutorial.train_step import train_step
+from mva_tutorial.training.run_config import TrainConfig
+from mva_tutorial.training.train import setup_run
+from mva_tutorial.training.train_step import train_step
 
 
 def _params(module):
@@ -47,7 +47,7 @@ def test_the_type_schedule_zeroes_the_head_at_its_step(tmp_path):
 def test_worker_processes_read_the_objects_lazily_and_train(tmp_path):
     """--workers 2: the training set is read item by item in two spawned worker processes
     (its objects are not held in memory), and the run trains as with none."""
-    from mva_tutorial.train import finish_run, run_steps
+    from mva_tutorial.training.train import finish_run, run_steps
 
     cfg = TrainConfig.from_preset("tiny", pretrain_steps=2, steps=2, select=False,
                                   val_every=1000, workers=2)
@@ -73,8 +73,8 @@ def test_a_model_that_does_not_fit_the_data_is_refused_before_training():
     import pytest
 
     from mva_tutorial.data import get_config
-    from mva_tutorial.methods import model_config
-    from mva_tutorial.run_state import check_model_fits_data
+    from mva_tutorial.models.methods import model_config
+    from mva_tutorial.training.run_state import check_model_fits_data
 
     check_model_fits_data(model_config("ours", "paper"), get_config("paper"))
     with pytest.raises(ValueError, match=r"image_size 64 \(the data's 32\), resolution 32"):

@@ -6,12 +6,7 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 
 from mva_tutorial.data import MVADataset  # noqa: E402
-from mva_tutorial.grid import sample_distance_field  # noqa: E402
-from mva_tutorial.methods import build_model  # noqa: E402
-from mva_tutorial.pretrained import save_checkpoint  # noqa: E402
-from mva_tutorial.run_config import TrainConfig  # noqa: E402
-from mva_tutorial.symmetry import closure, min_closure_distance  # noqa: E402
-from mva_tutorial.type_report import (  # noqa: E402
+from mva_tutorial.evaluation.type_report import (
     committed_costs,
     cont_share_by_radius,
     format_report,
@@ -19,6 +14,11 @@ from mva_tutorial.type_report import (  # noqa: E402
     plot_type_rows,
     type_report,
 )
+from mva_tutorial.models.methods import build_model  # noqa: E402
+from mva_tutorial.models.pretrained import save_checkpoint  # noqa: E402
+from mva_tutorial.ops.grid import sample_distance_field  # noqa: E402
+from mva_tutorial.ops.symmetry import closure, min_closure_distance  # noqa: E402
+from mva_tutorial.training.run_config import TrainConfig  # noqa: E402
 
 
 @pytest.fixture(scope="module")

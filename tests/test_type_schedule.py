@@ -6,11 +6,11 @@ import json
 import pytest
 import torch
 
-from mva_tutorial.analysis import type_shares
 from mva_tutorial.data import MVADataset
-from mva_tutorial.methods import build_model, warmup_loss
-from mva_tutorial.run_config import TrainConfig, uniform_type_steps
-from mva_tutorial.train import run_steps, setup_run
+from mva_tutorial.evaluation.analysis import type_shares
+from mva_tutorial.models.methods import build_model, warmup_loss
+from mva_tutorial.training.run_config import TrainConfig, uniform_type_steps
+from mva_tutorial.training.train import run_steps, setup_run
 
 
 @pytest.fixture(scope="module")

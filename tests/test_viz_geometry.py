@@ -1,4 +1,4 @@
-"""Tests for mva_tutorial.viz_geometry: right geometry, figures that build, clear errors."""
+"""Tests for mva_tutorial.viz.geometry: right geometry, figures that build, clear errors."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import trimesh  # noqa: E402
 
-from mva_tutorial import camera as C  # noqa: E402
-from mva_tutorial import viz_geometry as G  # noqa: E402
+from mva_tutorial.ops import camera as C  # noqa: E402
+from mva_tutorial.viz import geometry as G  # noqa: E402
 
 K = C.intrinsics(32)
 T = C.sample_cameras(3, seed=4)
@@ -86,7 +86,7 @@ def test_projected_silhouette_of_a_square_uses_pixel_centres():
 
 
 def test_projected_silhouette_matches_renderer():
-    render = pytest.importorskip("mva_tutorial.render")
+    render = pytest.importorskip("mva_tutorial.data.render")
     mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
     try:
         mask = render.render_views(mesh, T, K, 32)["mask"]

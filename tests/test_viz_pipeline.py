@@ -6,7 +6,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pytest  # noqa: E402
 
 from mva_tutorial.viz import plot_pipeline  # noqa: E402
-from mva_tutorial.viz_pipeline import STAGES  # noqa: E402
+from mva_tutorial.viz.pipeline import STAGES  # noqa: E402
 
 
 def _texts(fig):

@@ -1,4 +1,4 @@
-"""Tests for mva_tutorial.voxels: grid conventions, occupancy, distance fields, binvox."""
+"""Tests for mva_tutorial.ops.voxels: grid conventions, occupancy, distance fields, binvox."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from mva_tutorial import voxels as V
+from mva_tutorial.ops import voxels as V
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "real_meshes"
 

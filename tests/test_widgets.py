@@ -1,4 +1,4 @@
-"""Tests for mva_tutorial.widgets: the pure drawing function and the view-count widget."""
+"""Tests for mva_tutorial.viz.widgets: the pure drawing function and the view-count widget."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from test_coverage import _box_item
 
-from mva_tutorial import widgets as W
-from mva_tutorial.coverage import aggregate_ground_truth
+from mva_tutorial.ops.coverage import aggregate_ground_truth
+from mva_tutorial.viz import widgets as W
 
 
 def _scatter_points(collection) -> int:

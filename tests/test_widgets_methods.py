@@ -1,4 +1,4 @@
-"""Tests for the method-comparison widget of notebook 08 (mva_tutorial.widgets)."""
+"""Tests for the method-comparison widget of notebook 08 (mva_tutorial.viz.widgets)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from mva_tutorial import widgets as W
 from mva_tutorial.data import MVADataset
-from mva_tutorial.evaluate import iou
-from mva_tutorial.methods import build_model
+from mva_tutorial.evaluation.evaluate import iou
+from mva_tutorial.models.methods import build_model
+from mva_tutorial.viz import widgets as W
 
 
 @pytest.fixture(scope="module")

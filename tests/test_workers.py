@@ -25,7 +25,7 @@ def test_parallel_evaluation_equals_the_serial_one():
     in the same order."""
     from mva_tutorial.data import MVADataset
     from mva_tutorial.evaluation.scoring import evaluate_methods
-    from mva_tutorial.methods import build_model
+    from mva_tutorial.models.methods import build_model
 
     torch.manual_seed(0)
     models = {"ours": build_model("ours", "tiny").eval()}
@@ -50,8 +50,8 @@ def test_the_workers_start_with_the_huge_page_tunable(monkeypatch):
     allocator.large_pages_for_children, and the parent's environment comes back."""
     from concurrent.futures import Future
 
-    from mva_tutorial.allocator import HUGE_PAGES_TUNABLE
     from mva_tutorial.evaluation import workers
+    from mva_tutorial.evaluation.allocator import HUGE_PAGES_TUNABLE
 
     seen = []
 
@@ -86,7 +86,7 @@ def test_the_worker_pool_shows_one_bar_over_objects(monkeypatch, capsys):
     every method and view count, and ``--quiet`` (TQDM_DISABLE) turns it off."""
     import tqdm.auto
 
-    from mva_tutorial.methods import build_model
+    from mva_tutorial.models.methods import build_model
 
     bars = []
 

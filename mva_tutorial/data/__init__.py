@@ -4,7 +4,6 @@ ShapeNet (:mod:`.shapenet`); every public name of those modules is importable fr
 command line ``python -m mva_tutorial.data build`` is :func:`mva_tutorial.data.cli.main`.
 """
 
-from ..shapes import normalize_mesh
 from .config import (
     CONFIGS,
     INPUT_VIEWS,
@@ -48,6 +47,7 @@ from .shapenet import (
     find_shapenet_models,
     load_shapenet_mesh,
 )
+from .shapes import normalize_mesh
 
 __all__ = ["DatasetConfig", "CONFIGS", "INPUT_VIEWS", "NOVEL_VIEWS", "get_config",
            "split_counts", "object_seed", "dataset_root", "normalize_mesh", "build",

@@ -4,8 +4,8 @@ Command line::
 
     python -m mva_tutorial.data build [--config tiny|small|reduced] [--out DIR] [--workers 2]
 
-``--config`` takes a dataset name or a preset name of ``python -m mva_tutorial.train``
-(:func:`mva_tutorial.run_config.dataset_config`: ``reduced`` and ``small`` build the same
+``--config`` takes a dataset name or a preset name of ``python -m mva_tutorial train``
+(:func:`mva_tutorial.training.run_config.dataset_config`: ``reduced`` and ``small`` build the same
 data). ``build`` on an existing dataset verifies every file of the requested splits against the
 manifest (size and SHA-256) and rebuilds exactly the missing or damaged objects, naming each.
 A corrupt or missing file met while loading is reported by name, with this command as the fix.
@@ -17,7 +17,7 @@ import argparse
 import sys
 
 from ..progress import add_quiet_argument
-from ..run_config import dataset_config, preset_names
+from ..training.run_config import dataset_config, preset_names
 from .config import CONFIGS
 from .manifest import SPLITS
 from .procedural import build

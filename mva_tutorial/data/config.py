@@ -2,8 +2,8 @@
 ``small``), the views of each object (:data:`INPUT_VIEWS`, :data:`NOVEL_VIEWS`), the splits'
 sizes and where a built dataset lives.
 
-A preset name of :mod:`mva_tutorial.run_config` (``reduced``, ``small``, ``tiny``) means one of
-these configs: :func:`mva_tutorial.run_config.dataset_config`.
+A preset name of :mod:`mva_tutorial.training.run_config` (``reduced``, ``small``, ``tiny``) means
+one of these configs: :func:`mva_tutorial.training.run_config.dataset_config`.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import json
 import os
 from pathlib import Path
 
-from .. import camera
-from .._validate import check_positive_int
+from ..ops import camera
+from ..ops.input_checks import check_positive_int
 from ..paths import cache_dir
-from ..shapes import CATEGORIES
+from .shapes import CATEGORIES
 
 INPUT_VIEWS = (0, 1, 2, 3, 4)  # the candidate input views of every object
 NOVEL_VIEWS = (5, 6, 7, 8, 9)  # the novel views the renderer is trained and scored on

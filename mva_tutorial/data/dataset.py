@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .._validate import check_positive_int
+from ..ops.input_checks import check_positive_int
 from .config import INPUT_VIEWS, NOVEL_VIEWS, dataset_root
 from .manifest import SPLITS, check_manifest_config, load_object
 from .procedural import ensure_dataset

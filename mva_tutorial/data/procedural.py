@@ -27,10 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import camera, voxels
 from ..files import atomic_write
+from ..ops import camera, voxels
 from ..progress import progress_on
-from ..shapes import make_shape
 from . import config as data_config
 from .config import DatasetConfig, dataset_root, get_config, object_seed, split_counts
 from .manifest import (
@@ -46,6 +45,7 @@ from .manifest import (
     remove_stale_temps,
     write_manifest,
 )
+from .shapes import make_shape
 
 __all__ = ["BuildReport", "build", "build_dataset", "ensure_dataset", "render_object",
            "save_arrays", "run_jobs"]
@@ -55,7 +55,7 @@ __all__ = ["BuildReport", "build", "build_dataset", "ensure_dataset", "render_ob
 
 def render_object(mesh, cam2world: np.ndarray, cfg: DatasetConfig) -> dict[str, np.ndarray]:
     """Render and voxelise one canonical mesh into the arrays stored per object."""
-    from ..render import render_views  # imported lazily: rendering needs an OpenGL context
+    from .render import render_views  # imported lazily: rendering needs an OpenGL context
 
     K = camera.intrinsics(cfg.image_size, cfg.fov_deg)
     out = render_views(mesh, cam2world, K, cfg.image_size)

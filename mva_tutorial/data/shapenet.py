@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import camera
+from ..ops import camera
 from ..paths import cache_dir
-from ..shapes import normalize_mesh
 from .config import INPUT_VIEWS, NOVEL_VIEWS, DatasetConfig, get_config, object_seed, split_counts
 from .dataset import MVADataset
 from .manifest import SPLITS, file_entry, write_manifest
 from .procedural import render_object, run_jobs, save_arrays
+from .shapes import normalize_mesh
 
 __all__ = ["SHAPENET_TO_CANONICAL", "SHAPENET_SYNSETS", "find_shapenet_models",
            "load_shapenet_mesh", "build_shapenet", "ShapeNetDataset"]

@@ -1,6 +1,6 @@
-"""The measurement of an evaluation, below the job :mod:`mva_tutorial.evaluate` (which loads or
-retrains the checkpoints and runs the command line). One direction, each module importing only
-those above it in this list:
+"""The measurement of an evaluation, below the job :mod:`mva_tutorial.evaluation.evaluate` (which
+loads or retrains the checkpoints and runs the command line). One direction, each module importing
+only those above it in this list:
 
 - :mod:`.scoring`  per-object IoU / L1 x100 / PSNR / SSIM of a batch, a model, several models
   with each number of views (:func:`evaluate_model`, :func:`evaluate_methods`)

@@ -1,6 +1,6 @@
 """One evaluation's results (:class:`EvaluationResults`) and writing them into ``results/``:
 the CSVs, ``tables.md`` and the view-count plots (:func:`write_results`), every file atomically
-through :mod:`mva_tutorial.tables`.
+through :mod:`mva_tutorial.evaluation.tables`.
 """
 
 from __future__ import annotations
@@ -9,13 +9,13 @@ import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 
-from .. import tables as T
-from ..ablation import ablation_markdown, symmetry_ablation
 from ..files import atomic_write_text
-from ..paper_numbers import NOTE, PAPER_IOU, PAPER_L1
+from ..models.pretrained import train_command
 from ..paths import shown_path
-from ..pretrained import train_command
-from ..run_records import records_markdown
+from ..training.run_records import records_markdown
+from . import tables as T
+from .ablation import ablation_markdown, symmetry_ablation
+from .paper_numbers import NOTE, PAPER_IOU, PAPER_L1
 
 __all__ = ["METRIC_FILES", "THRESHOLD_NOTE", "EvaluationResults", "write_results"]
 
@@ -41,7 +41,7 @@ class EvaluationResults:
         missing: the methods without a checkpoint in ``checkpoints``.
         order: ``{method: order_sensitivity dict}`` of the view-order test (empty: skipped).
         training: how each evaluated checkpoint was trained
-            (:func:`~mva_tutorial.run_records.run_records`), a table of ``tables.md``.
+            (:func:`~mva_tutorial.training.run_records.run_records`), a table of ``tables.md``.
     """
 
     metrics: dict
@@ -74,10 +74,10 @@ class EvaluationResults:
         return f"Evaluation on the {self.split} split of the `{self.config}` dataset, {subset}"
 
     def summary(self, files: Sequence[str | Path], seconds: float) -> dict:
-        """The JSON-serialisable summary of :func:`mva_tutorial.evaluate.reproduce_tables`:
-        ``evaluated``, ``missing``, ``objects``, ``split``, ``config``, ``views``, ``mean_iou``
-        / ``mean_l1x100`` (``{method: {views: value}}``), ``order_sensitivity``, ``files``
-        (names) and ``seconds``."""
+        """The JSON-serialisable summary of
+        :func:`mva_tutorial.evaluation.evaluate.reproduce_tables`: ``evaluated``, ``missing``,
+        ``objects``, ``split``, ``config``, ``views``, ``mean_iou`` / ``mean_l1x100`` (``{method:
+        {views: value}}``), ``order_sensitivity``, ``files`` (names) and ``seconds``."""
         rows = self.rows()
         mean = {mt: {m: dict(T.mean_by_views(rows[mt], m)) for m in self.metrics}
                 for mt in ("iou", "l1x100")}

@@ -15,8 +15,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
-from ..frustum import reuse_frustum
-from ..metrics import batches, iou
+from ..ops.frustum import reuse_frustum
+from ..ops.metrics import batches, iou
 from ..progress import progress_on
 
 __all__ = ["DEFAULT_VIEWS", "batch_metrics", "check_compatible", "evaluate_methods",

@@ -1,6 +1,6 @@
 """Every model on the objects of one split: :func:`evaluate_split`, the measurement of
-:func:`mva_tutorial.evaluate.reproduce_tables` (the metrics with each number of views, in this
-process or in worker processes, and the view-order test) as an
+:func:`mva_tutorial.evaluation.evaluate.reproduce_tables` (the metrics with each number of views, in
+this process or in worker processes, and the view-order test) as an
 :class:`~mva_tutorial.evaluation.results.EvaluationResults`.
 """
 
@@ -10,10 +10,10 @@ import os
 from collections.abc import Sequence
 
 from ..data import MVADataset
-from ..metrics import subset_indices
-from ..view_order import order_sensitivity
+from ..ops.metrics import subset_indices
 from .results import EvaluationResults
 from .scoring import DEFAULT_VIEWS, evaluate_methods
+from .view_order import order_sensitivity
 from .workers import evaluate_methods_parallel
 
 __all__ = ["evaluate_split"]
@@ -34,7 +34,7 @@ def evaluate_split(models: dict, methods: Sequence[str] | None = None,
             then at most ``limit``); default the whole split.
         order_per_category: objects per category of the view-order test (0: skip it), with
             ``n_orders`` random orders of 4 views
-            (:func:`~mva_tutorial.view_order.order_sensitivity`).
+            (:func:`~mva_tutorial.evaluation.view_order.order_sensitivity`).
         workers: processes that share the objects (1: this process;
             :func:`~mva_tutorial.evaluation.workers.evaluate_methods_parallel`).
         root: a built dataset's folder (a ShapeNet tree's renders,

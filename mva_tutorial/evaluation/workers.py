@@ -2,13 +2,13 @@
 
 Two OpenMP threads on two cores shared with anything else run the evaluation several times
 slower than one (every parallel region ends in a barrier that waits for a descheduled
-thread), so :func:`mva_tutorial.evaluate.reproduce_tables` evaluates with one thread. To use
-the second core anyway, :func:`evaluate_methods_parallel` splits the objects into
+thread), so :func:`mva_tutorial.evaluation.evaluate.reproduce_tables` evaluates with one thread. To
+use the second core anyway, :func:`evaluate_methods_parallel` splits the objects into
 ``workers`` contiguous parts whose boundaries fall on batch boundaries, evaluates each part
 in its own process (one thread each, spawned, so no OpenMP state is forked) and concatenates
 the per-object lists in the original order. The workers start with glibc's huge-page tunable
-(:func:`mva_tutorial.allocator.large_pages_for_children`), which spares them most of the page
-faults of their large, short-lived tensors. Every batch is the one the serial evaluation
+(:func:`mva_tutorial.evaluation.allocator.large_pages_for_children`), which spares them most of the
+page faults of their large, short-lived tensors. Every batch is the one the serial evaluation
 would build, evaluated by the same code with one thread, so the per-object numbers are those
 of the serial run.
 """
@@ -22,9 +22,9 @@ from concurrent.futures import ProcessPoolExecutor
 
 import torch
 
-from ..allocator import large_pages_for_children
 from ..data import MVADataset
 from ..progress import progress_on
+from .allocator import large_pages_for_children
 from .scoring import evaluate_methods, format_means
 
 __all__ = ["evaluate_methods_parallel", "split_batches"]

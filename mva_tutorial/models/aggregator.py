@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import torch
 
-from .._validate import as_float_mask
-from ..splat import aggregate, lift, splat_dtype
-from ..symmetry import TYPES, check_types
+from ..ops.input_checks import as_float_mask
+from ..ops.splat import aggregate, lift, splat_dtype
+from ..ops.symmetry import TYPES, check_types
 from .base import ConfigIO, VolumeModel, check_views
 from .heads import OccupancyHead
 from .unet2d import UNet2D

@@ -24,7 +24,7 @@ from dataclasses import asdict, fields, replace
 import torch
 from torch import nn
 
-from .._validate import (
+from ..ops.input_checks import (
     check_finite,
     check_floating,
     check_mask,
@@ -55,9 +55,10 @@ class ConfigIO:
     def check_fields(self) -> None:
         """Check the fields shared by every model config, in place: each ``tuple_fields`` entry
         becomes a non-empty tuple of positive ints (:func:`~.unet2d.check_widths`), each
-        ``int_fields`` entry a positive int (:func:`~mva_tutorial._validate.check_positive_int`:
-        ``TypeError`` for a ``bool`` or a non-integer, ``ValueError`` for 0), and ``0 < near <
-        far`` and ``threshold`` in ``[0, 1]`` hold (``ValueError``). Messages name the field."""
+        ``int_fields`` entry a positive int
+        (:func:`~mva_tutorial.ops.input_checks.check_positive_int`: ``TypeError`` for a ``bool`` or
+        a non-integer, ``ValueError`` for 0), and ``0 < near < far`` and ``threshold`` in ``[0, 1]``
+        hold (``ValueError``). Messages name the field."""
         for name in self.tuple_fields:
             setattr(self, name, check_widths(getattr(self, name), name))
         for name in self.int_fields:
@@ -102,7 +103,7 @@ def check_image_size(sizes: dict, image_size: int) -> None:
 def check_view_intrinsics(K: torch.Tensor, image_size: int) -> None:
     """``ValueError`` unless every ``K (..., 3, 3)`` has its principal point at the centre of the
     model's ``image_size`` x ``image_size`` image (within a pixel), as every camera of this
-    package has (:func:`mva_tutorial.camera.intrinsics`): intrinsics given at another image
+    package has (:func:`mva_tutorial.ops.camera.intrinsics`): intrinsics given at another image
     size would render a shifted, rescaled view without a word.
 
     Convention: pixel centres at integer + 0.5, so the centre of an S-pixel image is S / 2.
@@ -115,8 +116,8 @@ def check_view_intrinsics(K: torch.Tensor, image_size: int) -> None:
             f"K's principal point {tuple(round(float(c), 2) for c in centre.reshape(-1, 2)[0])} "
             f"is not the centre ({image_size / 2:g}, {image_size / 2:g}) of this model's "
             f"{image_size} x {image_size} images: intrinsics of a {size:.0f}-pixel image? Scale "
-            f"them with mva_tutorial.camera.scale_intrinsics(K, {image_size} / {size:.0f}) or use "
-            f"camera.intrinsics({image_size})")
+            f"them with mva_tutorial.ops.camera.scale_intrinsics(K, {image_size} / {size:.0f}) "
+            f"or use camera.intrinsics({image_size})")
 
 
 def check_views(rgb: torch.Tensor, mask: torch.Tensor,
@@ -244,12 +245,12 @@ class VolumeModel(nn.Module):
 
         Convention:
             Cell ``(i, j, k)`` has its centre at ``-0.5 + (i + 0.5) / R`` (the same for y and
-            z; :mod:`mva_tutorial.grid`). The canonical frame is the object's own (z up, the
+            z; :mod:`mva_tutorial.ops.grid`). The canonical frame is the object's own (z up, the
             one the renders' NOCS use), so no camera pose is needed or returned.
 
         Wrong shapes, an 8-bit ``rgb``, values outside ``[0, 1]``, a mask with no object or
         another image size raise an error that says what to pass
-        (:func:`mva_tutorial.render.as_model_views` turns renders into these tensors).
+        (:func:`mva_tutorial.data.render.as_model_views` turns renders into these tensors).
         """
         return torch.sigmoid(self(rgb, mask, view_mask)["occupancy_logits"][:, 0])
 
@@ -268,7 +269,7 @@ class VolumeModel(nn.Module):
             rgb, mask, view_mask: the input views, as :meth:`predict_occupancy` takes them.
             K: the query cameras' intrinsics, ``(B, V, 3, 3)`` or ``(B, 3, 3)`` (one for all
                 V views), in pixels of an ``image_size`` x ``image_size`` image
-                (:func:`check_view_intrinsics`; :func:`mva_tutorial.camera.intrinsics`).
+                (:func:`check_view_intrinsics`; :func:`mva_tutorial.ops.camera.intrinsics`).
             cam2world: ``(B, V, 4, 4)`` camera-to-world matrices in the canonical frame
                 (OpenGL: the camera looks down its -z, y up), or ``(B, 4, 4)`` for one view
                 per object.

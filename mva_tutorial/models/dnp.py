@@ -12,7 +12,7 @@ canonical point, and the rest is ours with the identity type only::
       --lift (identity) + trilinear splat + view averaging--> V_bar, W_bar
       --UNet3D h_psi--> volume (B,Cv,R,R,R) --occupancy head / renderer--> as ours
 
-Losses (:class:`mva_tutorial.methods.DnPLoss`): :func:`depth_loss` (L1 on foreground pixels),
+Losses (:class:`mva_tutorial.models.methods.DnPLoss`): :func:`depth_loss` (L1 on foreground pixels),
 :func:`pose_loss` (L1 on the pose vector), then L_vol and L_vs exactly as ours. Trained from
 scratch (no ImageNet weights can be downloaded here; the paper's DnP starts from ImageNet).
 
@@ -31,8 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._validate import as_float_mask, check_shape
-from ..camera import (
+from ..ops.camera import (
     DISTANCE,
     FOV_DEG,
     OFFSET_RANGE,
@@ -41,7 +40,8 @@ from ..camera import (
     intrinsics,
     unproject_depth_torch,
 )
-from ..splat import aggregate, lift, splat_dtype
+from ..ops.input_checks import as_float_mask, check_shape
+from ..ops.splat import aggregate, lift, splat_dtype
 from .base import ConfigIO, VolumeModel, check_views
 from .heads import OccupancyHead
 from .unet2d import UNet2D, group_norm_groups
@@ -103,7 +103,7 @@ def pose_vector(cam2world: torch.Tensor, distance: float = DISTANCE) -> torch.Te
     """The regression target of a camera: ``cam2world (..., 4, 4) -> (..., 6)``.
 
     ``(sin a, cos a, e, offset / OFFSET_RANGE)`` with the azimuth a and elevation e in radians
-    (:func:`~mva_tutorial.camera.camera_params_from_cam2world`); every entry is of order 1.
+    (:func:`~mva_tutorial.ops.camera.camera_params_from_cam2world`); every entry is of order 1.
     """
     p = camera_params_from_cam2world(cam2world, distance)
     a, e = p["azimuth"] * (math.pi / 180), p["elevation"] * (math.pi / 180)

@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._validate import as_float_mask, check_finite, check_floating, check_shape
+from ..ops.input_checks import as_float_mask, check_finite, check_floating, check_shape
 
 
 class OccupancyHead(nn.Module):

@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._validate import as_float_mask, check_shape
+from ..ops.input_checks import as_float_mask, check_shape
 from .base import ConfigIO, VolumeModel, check_views
 from .unet2d import group_norm_groups
 

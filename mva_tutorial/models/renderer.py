@@ -23,7 +23,7 @@ Cameras as in DESIGN.md section 1: K in pixels with pixel centres at integer + 0
 the top), cam2world 4x4 in the OpenGL convention (the camera looks down its -z, y up). The
 world frame is the canonical frame. "Depth" is the distance along the camera's -z axis, so a
 point at depth d on the ray of pixel (u, v) is ``origin + d * dir``
-(:func:`mva_tutorial.camera.camera_rays`).
+(:func:`mva_tutorial.ops.camera.camera_rays`).
 """
 
 from __future__ import annotations
@@ -32,10 +32,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._validate import check_finite, check_floating, check_positive_int, check_shape
-from ..camera import camera_rays, scale_intrinsics
-from ..frustum import cached_corners, gather_frustum
-from ..grid import to_grid_sample_coords
+from ..ops.camera import camera_rays, scale_intrinsics
+from ..ops.frustum import cached_corners, gather_frustum
+from ..ops.grid import to_grid_sample_coords
+from ..ops.input_checks import check_finite, check_floating, check_positive_int, check_shape
 from .unet2d import group_norm_groups
 
 
@@ -48,7 +48,7 @@ def sample_frustum(volume: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     """Trilinear samples of ``volume (B, C, R, R, R)`` at ``points (B, V, D, Hc, Wc, 3)``, zero
     outside the grid -> ``(B*V, C, D, Hc, Wc)`` in ``channels_last_3d`` memory format.
 
-    The same values as :func:`mva_tutorial.grid.sample_volume` (the reference in the tests), in
+    The same values as :func:`mva_tutorial.ops.grid.sample_volume` (the reference in the tests), in
     the layout the occlusion network wants: sampling all V views of an object in one call and
     swapping whole ``(D, Hc, Wc)`` blocks is faster than a per-point ``(B, N, C)`` layout.
     """

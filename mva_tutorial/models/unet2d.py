@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._validate import (
+from ..ops.input_checks import (
     as_float_mask,
     check_finite,
     check_floating,
@@ -46,7 +46,7 @@ def group_norm_groups(channels: int) -> int:
 def check_widths(widths: Sequence[int], name: str = "widths") -> tuple[int, ...]:
     """``widths`` (channels per level) as a non-empty tuple of positive ints: ``ValueError``
     for an empty one or a zero width, ``TypeError`` for a ``bool`` or a non-integer entry
-    (:func:`~mva_tutorial._validate.check_positive_int`); the messages name the argument.
+    (:func:`~mva_tutorial.ops.input_checks.check_positive_int`); the messages name the argument.
 
     >>> check_widths([16, 32])
     (16, 32)
@@ -111,7 +111,7 @@ class UNet2D(nn.Module):
     def reset_type_head(self) -> None:
         """Zero the probability head's weights and bias: ``P^g = 1 / G`` at every pixel, and
         the softmax's gradient the same for every type (the type schedule's second part,
-        :mod:`mva_tutorial.run_config`)."""
+        :mod:`mva_tutorial.training.run_config`)."""
         self.prob_head.weight.zero_()
         self.prob_head.bias.zero_()
 

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._validate import check_finite, check_floating, check_shape
+from ..ops.input_checks import check_finite, check_floating, check_shape
 from .unet2d import check_widths, group_norm_groups
 
 

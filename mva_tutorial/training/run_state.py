@@ -1,0 +1,388 @@
+"""What a training run holds while it runs: :class:`RunState`, built by :func:`setup_run`.
+
+:func:`setup_run` does everything a run does before its first step: it checks the config,
+joins the process group under ``torchrun``, builds the data, the model, the optimisers and
+schedulers of both stages and the batch streams, continues from ``<out>/<method>_last.pt``
+with ``resume`` and logs the ``start`` (or ``resume``) event. :mod:`mva_tutorial.training.train`
+runs the steps (:func:`~mva_tutorial.training.train.run_steps`) and finishes the run
+(:func:`~mva_tutorial.training.train.finish_run`) on the state.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+
+from .. import data
+from ..data.sources import parse_data, prepare_data
+from ..files import name_disk_full
+from ..models.methods import (
+    build_model,
+    loss_weights,
+    method_spec,
+    model_config,
+    training_loss,
+    warmup_loss,
+)
+from ..models.pretrained import (
+    check_out_folder,
+    load_resume,
+    overwrite_files,
+    resume_extra,
+    resume_seconds,
+    run_files,
+    save_resume,
+)
+from ..ops.input_checks import check_positive_int
+from ..paths import source_commit
+from ..version import __version__
+from .fast_path import ThreadTuner
+from .mixed_precision import grad_scaler, resolve_precision
+from .resume_state import BatchStream, config_difference, rng_state, set_rng_state
+from .run_config import (
+    TrainConfig,
+    check_fraction,
+    check_train_views,
+    cosine_schedule,
+    preset,
+    uniform_type_steps,
+)
+from .selection import BestState
+
+__all__ = ["RunState", "Stages", "dist_info", "endless_batches", "first_views", "setup_run",
+           "to_device"]
+
+
+def dist_info() -> tuple[int, int, int]:
+    """(rank, world size, local rank) from torchrun's environment; (0, 1, 0) without it."""
+    return (int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1)),
+            int(os.environ.get("LOCAL_RANK", 0)))
+
+
+def to_device(batch: dict, device) -> dict:
+    """``batch`` with every tensor moved to ``device`` (the rest as it is)."""
+    return {k: v.to(device, non_blocking=True) if isinstance(v, torch.Tensor) else v
+            for k, v in batch.items()}
+
+
+def first_views(batch: dict, k: int) -> dict:
+    """Keep the first ``k`` input views ``(B, k, ...)`` of a batch's ``rgb``, ``mask``,
+    ``cam2world``, ``nocs``, ``depth`` and ``view_ids`` (the loader shuffles their order)."""
+    keys = ("rgb", "mask", "cam2world", "nocs", "depth", "view_ids")
+    return {n: v[:, :k] if n in keys else v for n, v in batch.items()}
+
+
+def check_model_fits_data(model_config, dataset_config) -> None:
+    """``ValueError`` when the model's image size or grid is not the dataset's: caught before
+    the first step, not at the evaluation."""
+    pairs = (("image_size", dataset_config.image_size), ("resolution", dataset_config.grid))
+    wrong = [f"{name} {getattr(model_config, name)} (the data's {value})" for name, value in pairs
+             if getattr(model_config, name) != value]
+    if wrong:
+        raise ValueError(f"the model does not fit the {dataset_config.name} data: "
+                         f"{', '.join(wrong)}; use a preset whose model and data agree")
+
+
+def steps_per_epoch(n_train: int, batch_size: int, world: int = 1) -> int:
+    """Whole batches in one pass over ``n_train`` objects on ``world`` processes (the last,
+    incomplete batch is dropped); ``ValueError`` when not even one fits.
+
+    >>> steps_per_epoch(1000, 8), steps_per_epoch(1000, 8, world=4)
+    (125, 31)
+    """
+    per_epoch = n_train // (batch_size * world)
+    if per_epoch == 0:
+        raise ValueError(f"the training split has {n_train} objects, fewer than one batch of "
+                         f"{batch_size} on each of {world} process(es) (incomplete batches are "
+                         "dropped); lower --batch-size or use more objects")
+    return per_epoch
+
+
+def steps_from_epochs(cfg: TrainConfig, n_train: int, world: int = 1) -> TrainConfig:
+    """``cfg`` with its step counts from its ``epochs`` ``(warm-up, joint)`` and ``n_train``
+    training objects at ``cfg.batch_size`` on ``world`` processes; ``cfg`` as it is without.
+    An entry None keeps that stage's step count (``--steps`` or ``--pretrain-steps`` given).
+
+    >>> c = TrainConfig(batch_size=8, epochs=(2.0, 12.0))
+    >>> steps_from_epochs(c, 1000).pretrain_steps, steps_from_epochs(c, 1000).steps
+    (250, 1500)
+    >>> steps_from_epochs(TrainConfig(batch_size=8, steps=2, epochs=(2.0, None)), 1000).steps
+    2
+    """
+    per_epoch = steps_per_epoch(n_train, cfg.batch_size, world)
+    if cfg.epochs is None:
+        return cfg
+    warm, joint = cfg.epochs
+    if (warm is not None and warm < 0) or (joint is not None and joint <= 0):
+        raise ValueError(f"epochs must be (warm-up >= 0, joint > 0), got {cfg.epochs}")
+    return dataclasses.replace(
+        cfg, pretrain_steps=cfg.pretrain_steps if warm is None else round(warm * per_epoch),
+        steps=cfg.steps if joint is None else max(1, round(joint * per_epoch)))
+
+
+def endless_batches(dataset, cfg: TrainConfig, world: int, rank: int,
+                    gen: torch.Generator, pin_memory: bool = False) -> BatchStream:
+    """Endless shuffled batches of ``dataset``, epoch after epoch, that a resume file can save
+    and restore mid-epoch (:class:`~mva_tutorial.training.resume_state.BatchStream`; under torchrun
+    a DistributedSampler's epoch is set, so every rank draws a different shard each epoch)."""
+    return BatchStream(dataset, cfg.batch_size, gen, world, rank, cfg.seed, workers=cfg.workers,
+                       pin_memory=pin_memory)
+
+
+class Stages(torch.nn.Module):
+    """The joint loss module and the warm-up module (sharing parameters) behind one forward."""
+
+    def __init__(self, joint: torch.nn.Module, warm: torch.nn.Module | None):
+        super().__init__()
+        self.joint, self.warm = joint, warm
+
+    def forward(self, batch: dict, warmup: bool = False) -> dict:
+        return self.warm(batch) if warmup else self.joint(batch)
+
+
+@dataclasses.dataclass
+class RunState:
+    """One training run between :func:`setup_run` and
+    :func:`~mva_tutorial.training.train.finish_run`.
+
+    ``step`` counts both stages: steps ``0 .. n_warm - 1`` are the warm-up, the rest up to
+    ``total`` the joint stage. ``stages`` is the loss module (DistributedDataParallel-wrapped
+    on several processes); ``states`` the optimisers and schedulers the resume file holds.
+    """
+
+    cfg: TrainConfig
+    device: str  # as asked for: "cpu" or "cuda"
+    dev: torch.device
+    rank: int
+    world: int
+    files: dict[str, Path]  # mva_tutorial.models.pretrained.run_files
+    train_set: data.MVADataset
+    val_set: data.MVADataset
+    warm_val: data.MVADataset  # val_set without novel views
+    model: torch.nn.Module
+    warm: torch.nn.Module | None  # the warm-up loss module; None: no warm-up stage
+    stages: torch.nn.Module
+    opt: torch.optim.Optimizer
+    sched: torch.optim.lr_scheduler.LRScheduler
+    warm_opt: torch.optim.Optimizer | None
+    warm_sched: torch.optim.lr_scheduler.LRScheduler | None
+    states: dict
+    n_warm: int
+    n_uniform: int  # the first warm-up steps with P held uniform (the type schedule)
+    total: int
+    step: int
+    views: tuple[int, int]  # (lo, hi) input views per joint step
+    warm_batches: BatchStream
+    joint_batches: BatchStream
+    view_rng: torch.Generator
+    tuners: dict  # warm-up stage (True) / joint stage (False) -> ThreadTuner or None
+    best: BestState  # the best validated state of the stage in progress (cfg.select)
+    seconds_before: float  # wall time of the run's earlier pieces (a resumed run's)
+    t0: float
+    stage_t0: float
+    stage_step0: int
+    selected_step: int | None = None  # the step of the last state the selection restored
+    shuffle_gen: torch.Generator | None = None  # the batch order of both stages
+    replaces: dict | None = None  # an --overwrite run: the files it takes the place of
+    scaler: torch.amp.GradScaler | None = None  # --precision fp16's loss scaling
+
+    def seconds(self) -> float:
+        """The run's wall time so far, over all its pieces (a resumed run counts the earlier
+        ones, which its resume file records)."""
+        return self.seconds_before + time.time() - self.t0
+
+    @property
+    def log_path(self) -> Path:
+        """The log of the run in progress, ``<method>_log.running.jsonl``."""
+        return self.files["running_log"]
+
+    def log(self, record: dict) -> None:
+        """Append ``record`` to the running log as one JSON line (rank 0 only)."""
+        if self.rank == 0:
+            with name_disk_full(self.log_path), open(self.log_path, "a") as f:
+                f.write(json.dumps(record) + "\n")
+
+    def save_last(self) -> None:
+        """Write the resume file ``<method>_last.pt`` at the current step, with everything a
+        resume needs to continue exactly (:mod:`mva_tutorial.training.resume_state`)."""
+        extra = {"rng": rng_state({"views": self.view_rng}),
+                 "shuffle": self.shuffle_gen.get_state(),
+                 "batches": {"warm": self.warm_batches.state_dict(),
+                             "joint": self.joint_batches.state_dict()},
+                 "train_config": dataclasses.asdict(self.cfg)}
+        save_resume(self.files["last"], self.model, self.states, self.step, self.seconds(),
+                    extra)
+
+
+def _model_options(cfg: TrainConfig, spec) -> dict:
+    """The model config fields ``cfg`` sets (``detach_coords``, ``types``); ``ValueError`` for
+    one the method does not have."""
+    model_kw = {}
+    if "detach_coords" in spec.config_fields():
+        model_kw["detach_coords"] = cfg.detach_coords
+    elif not cfg.detach_coords:
+        raise ValueError(f"--no-detach has no meaning for {cfg.method!r} (it has no "
+                         "coordinates to detach)")
+    if cfg.types is not None:
+        if "types" not in spec.config_fields():
+            raise ValueError(f"--types has no meaning for {cfg.method!r} (it predicts no "
+                             "symmetry types)")
+        model_kw["types"] = tuple(cfg.types)  # ModelConfig checks them (KNOWN_TYPES)
+    return model_kw
+
+
+def _uniform_steps(cfg: TrainConfig, warm, n_warm: int) -> int:
+    """The warm-up steps with P held uniform (the type schedule): none for a warm-up without
+    type probabilities (DnP's) or with a single type (P = 1 throughout)."""
+    types = getattr(getattr(warm, "config", None), "types", ())
+    if not hasattr(warm, "uniform_types") or len(types) < 2:
+        return 0
+    return min(uniform_type_steps(cfg), n_warm)
+
+
+def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
+              resume: bool = False, overwrite: bool = False) -> RunState:
+    """Everything before the first step of ``cfg``'s run into ``out``; returns its
+    :class:`RunState` (``step`` 0, or the resume file's step with ``resume``).
+
+    Refuses (``ValueError``) an unknown method or preset, negative steps, options the method
+    does not have and an unavailable CUDA, and (``FileExistsError``) an ``out`` that holds a
+    run of the method unless ``resume`` or ``overwrite`` is given
+    (:func:`~mva_tutorial.models.pretrained.check_out_folder`). Logs the ``start`` (``resume``)
+    event into ``<method>_log.running.jsonl``.
+    """
+    spec = method_spec(cfg.method)  # ValueError for an unknown method
+    if cfg.steps < 0 or cfg.pretrain_steps < 0:
+        raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
+                         f"{cfg.pretrain_steps}")
+    check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
+    check_positive_int(cfg.workers, "workers (--workers)", minimum=0)
+    check_positive_int(cfg.batch_size, "batch_size (--batch-size)")
+    check_positive_int(cfg.val_every, "val_every (--val-every)")
+    cfg = dataclasses.replace(cfg, data=str(parse_data(cfg.data)))  # ValueError: a bad --data
+    cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
+    model_kw = _model_options(cfg, spec)
+    run = preset(cfg.config)  # ValueError naming the presets
+    cfg = dataclasses.replace(cfg, config=run.name)  # an alias (small) logs as its preset
+    lo, hi = check_train_views(cfg.train_views)
+    model_config(cfg.method, run.model, **model_kw)  # --types, early
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda was asked for but torch.cuda.is_available() is False")
+    check_out_folder(out, cfg.method, resume, overwrite)
+    rank, world, local_rank = dist_info()
+    if world > 1:
+        dist.init_process_group("nccl" if device == "cuda" else "gloo")
+    dev = torch.device(f"cuda:{local_rank}" if device == "cuda" else "cpu")
+    cfg = dataclasses.replace(cfg, precision=resolve_precision(cfg.precision, dev))
+    if device == "cpu" and world == 1 and not os.environ.get("OMP_NUM_THREADS"):
+        torch.set_num_threads(min(2, os.cpu_count() or 1))  # OMP_NUM_THREADS, when set, wins
+    torch.manual_seed(cfg.seed + rank)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    # rank 0 builds the data once; the other ranks find it built after the barrier
+    root = prepare_data(cfg.data, run.dataset, splits=("train", "val")) if rank == 0 else None
+    if world > 1:
+        dist.barrier()
+    if root is None:
+        root = prepare_data(cfg.data, run.dataset, splits=("train", "val"))
+    train_set = data.MVADataset("train", hi, cfg.n_novel, config=run.dataset, root=root,
+                                views="random", build=False,  # every view, in random order
+                                lazy=cfg.workers > 0)  # workers read the files themselves
+    val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=run.dataset, root=root,
+                              build=False)
+    cfg = steps_from_epochs(cfg, len(train_set), world)  # a preset in epochs: the paper's
+    gen = torch.Generator().manual_seed(cfg.seed)  # the shuffling of both stages' batches
+
+    torch.manual_seed(cfg.seed)  # identical initial weights on every rank
+    model = build_model(cfg.method, run.model, **model_kw).to(dev)
+    check_model_fits_data(model.config, data.get_config(run.dataset))
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_schedule(cfg.steps))
+    warm = warmup_loss(cfg.method, model) if cfg.pretrain_steps > 0 else None
+    n_warm = cfg.pretrain_steps if warm is not None else 0  # 3D-R2N2 has no warm-up stage
+    warm_opt = warm_sched = None
+    if warm is not None:  # its own optimiser and cosine schedule, over f_theta (DnP: its nets)
+        warm_opt = torch.optim.Adam(warm.parameters(), lr=cfg.lr)
+        warm_sched = torch.optim.lr_scheduler.LambdaLR(warm_opt, cosine_schedule(n_warm))
+    step = 0
+    files = overwrite_files(out, cfg.method) if overwrite else run_files(out, cfg.method)
+    last, log_path = files["last"], files["running_log"]
+    if resume and not last.exists() and rank == 0:
+        print(f"--resume: no {last} yet, starting from step 0", file=sys.stderr)
+    states = {"optimizer": opt, "scheduler": sched}
+    if warm is not None:
+        states.update(warm_optimizer=warm_opt, warm_scheduler=warm_sched)
+    scaler = grad_scaler(cfg.precision, dev)  # fp16 only: its loss scale is resumed too
+    if scaler is not None:
+        states["grad_scaler"] = scaler
+    seconds_before, extra = 0.0, {}
+    if resume and last.exists():
+        extra = resume_extra(last)
+        changed = config_difference(extra.get("train_config"), dataclasses.asdict(cfg),
+                                    defaults=dataclasses.asdict(TrainConfig()))
+        if changed:
+            raise ValueError(f"--resume: {last} was written by a run with another config "
+                             f"({'; '.join(changed)}); resume with the same options, or start "
+                             "again with --overwrite")
+        step = load_resume(last, model, states, dev, f"{cfg.method} run of --config {cfg.config}")
+        seconds_before = resume_seconds(last)
+        if "rng" not in extra:  # an older resume file: fresh draws, not the first steps' again
+            gen.manual_seed(cfg.seed + step)
+            torch.manual_seed(cfg.seed + step)
+        if rank == 0 and not log_path.exists() and files["log"].exists() and not overwrite:
+            shutil.copyfile(files["log"], log_path)  # continue the finished run's log
+    elif rank == 0 and log_path.exists():
+        log_path.unlink()  # an unfinished log of an earlier --overwrite run
+    best = BestState(files["best"])
+    if rank == 0 and (step == 0 or (best.latest_step() or 0) > step):
+        # a run from step 0 selects among its own states only, and a resumed one never among
+        # states of steps it will train again (written after its resume file)
+        best.clear()
+    # one module for both stages, so that one DistributedDataParallel reducer serves both
+    # (the warm-up leaves the 3D parameters unused, hence find_unused_parameters)
+    stages = Stages(training_loss(cfg.method, model), warm)
+    if world > 1:
+        stages = torch.nn.parallel.DistributedDataParallel(
+            stages, find_unused_parameters=warm is not None)
+    warm_set, warm_val = copy.copy(train_set), copy.copy(val_set)  # no novel views needed
+    warm_set.n_novel = warm_val.n_novel = 0
+    t0 = time.time()
+    state = RunState(
+        cfg=cfg, device=device, dev=dev, rank=rank, world=world, files=files,
+        train_set=train_set, val_set=val_set, warm_val=warm_val, model=model, warm=warm,
+        stages=stages, opt=opt, sched=sched, warm_opt=warm_opt, warm_sched=warm_sched,
+        states=states, n_warm=n_warm,
+        n_uniform=_uniform_steps(cfg, warm, n_warm),
+        total=n_warm + cfg.steps, step=step, views=(lo, hi),
+        warm_batches=endless_batches(warm_set, cfg, world, rank, gen, dev.type == "cuda"),
+        joint_batches=endless_batches(train_set, cfg, world, rank, gen, dev.type == "cuda"),
+        view_rng=torch.Generator().manual_seed(cfg.seed + 1 + step),  # the same on every rank
+        # the fast path's thread count that measures fastest, one tuner per stage on the CPU
+        tuners={w: ThreadTuner() if dev.type == "cpu" else None for w in (True, False)},
+        best=best, seconds_before=seconds_before, t0=t0, stage_t0=t0, stage_step0=step,
+        shuffle_gen=gen, replaces=run_files(out, cfg.method) if overwrite else None,
+        scaler=scaler)
+    if "rng" in extra:  # exactly where the killed run stopped
+        set_rng_state(extra["rng"], {"views": state.view_rng})
+        gen.set_state(extra["shuffle"])
+        warm_next = step < n_warm  # the stream that runs next restores the shuffling
+        state.warm_batches.load_state_dict(extra["batches"]["warm"], warm_next)
+        state.joint_batches.load_state_dict(extra["batches"]["joint"], not warm_next)
+    # a resumed run says so: its log may repeat the steps after the checkpoint
+    state.log({"event": "start" if step == 0 else "resume", "step": step,
+               "config": dataclasses.asdict(cfg), "version": __version__,
+               "world_size": world, "device": device, "threads": torch.get_num_threads(),
+               "warmup_steps": n_warm, "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+               "torch": torch.__version__, "commit": source_commit()})
+    model.train()
+    return state
