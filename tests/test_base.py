@@ -309,7 +309,7 @@ def test_training_writes_loadable_checkpoints(trained, method):
 
 def test_evaluate_treats_baselines_alike(trained, method):
     from mva_tutorial.data import MVADataset
-    from mva_tutorial.evaluation.evaluate import evaluate_model
+    from mva_tutorial.evaluation import evaluate_model
 
     model, _ = pretrained.load_checkpoint(trained[1][method])
     res = evaluate_model(model, MVADataset("val", 2, 2, config="tiny"), limit=2)

@@ -8,11 +8,11 @@ import pytest
 import torch
 
 from mva_tutorial.course import capstone, checks
-from mva_tutorial.evaluation.evaluate import iou
 from mva_tutorial.models.heads import occupancy_loss
 from mva_tutorial.models.renderer import composite, ray_points
 from mva_tutorial.ops import camera
 from mva_tutorial.ops.grid import sample_distance_field
+from mva_tutorial.ops.metrics import iou
 from mva_tutorial.ops.splat import aggregate, cell_weights, lift
 from mva_tutorial.ops.symmetry import (
     TYPES,

@@ -43,9 +43,9 @@ def test_iou_matches_a_set_based_reference():
     for p, t in zip(pred, gt):
         a, b = set(map(tuple, np.argwhere(p.numpy()))), set(map(tuple, np.argwhere(t.numpy())))
         ref.append(len(a & b) / len(a | b) if a | b else 1.0)
-    np.testing.assert_allclose(E.iou(pred, gt).numpy(), ref, rtol=1e-6)
+    np.testing.assert_allclose(metrics.iou(pred, gt).numpy(), ref, rtol=1e-6)
     with pytest.raises(ValueError):
-        E.iou(pred[0], gt[0])
+        metrics.iou(pred[0], gt[0])
 
 
 def test_subset_indices_takes_the_first_objects_of_every_category(tiny_test):
@@ -67,7 +67,7 @@ def test_load_models_skips_missing_checkpoints_with_one_line_each(ckpt_dir, caps
     assert lines[0].startswith("dnp: no shipped checkpoint (train it with: python -m "
                                "mva_tutorial train --method dnp")
     thr = float(models["ours"].threshold)  # chosen on validation by train
-    assert min(abs(thr - t) for t in E.THRESHOLDS) < 1e-6
+    assert min(abs(thr - t) for t in metrics.THRESHOLDS) < 1e-6
     with pytest.raises(ValueError, match="unknown"):
         E.load_models(("nope",), ckpt_dir)
 
@@ -194,7 +194,7 @@ def test_choose_threshold_takes_the_first_best_threshold_of_the_grid():
     model.probs = probs
     thr, best = metrics.choose_threshold(model, items)
     assert thr == 0.35 and best == pytest.approx(1.0)  # 0.35, 0.40, 0.45 tie: the first wins
-    low = E.iou(probs >= 0.30, occ).mean()
+    low = metrics.iou(probs >= 0.30, occ).mean()
     assert low < 0.5  # the band is larger than the object, so a low threshold loses
     thr, best = metrics.choose_threshold(model, items, thresholds=(0.1, 0.3, 0.5))
     assert thr == 0.3 and best == pytest.approx(float(low))

@@ -70,7 +70,7 @@ def test_a_wrapper_around_the_reference_fails_its_check(exercise):
 def test_the_package_has_no_reference_of_the_threshold_exercise_to_wrap():
     """threshold_iou's package counterpart, metrics.choose_threshold, takes a model and a data
     set, so no wrapper of the exercise's signature exists; it is forbidden all the same, with
-    metrics.iou (evaluate.iou), which the exercise's text asks the student to write."""
+    metrics.iou (metrics.iou), which the exercise's text asks the student to write."""
     assert checks.FORBIDDEN["threshold_iou"] == ("mva_tutorial.ops.metrics:choose_threshold",
                                                  "mva_tutorial.ops.metrics:iou")
     assert set(WRAPPERS) | {"threshold_iou"} == set(checks.EXERCISES)

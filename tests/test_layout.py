@@ -1,13 +1,24 @@
-"""The house rules of the package's layout (docs/DESIGN.md section 4), read from its source:
-no import circle, no module importing a private name of another, no module over 400 lines."""
+"""The house rules of the package's layout (docs/DESIGN.md section 4, docs/package.md), read
+from its source: one folder a concern, the layers imported only downwards, no import circle,
+no module importing a private name of another, none over 400 lines."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1] / "mva_tutorial"
-MAX_LINES = 400
+MAX_TOP_LEVEL = 8  # modules directly in mva_tutorial/, outside the subpackages
+MAX_LINES = 400  # the house style's small modules
+
+# The layers, lowest first: a module imports only from its own layer and the ones below it.
+LAYERS = ("base", "ops", "data", "models", "viz", "training", "evaluation", "course", "publish",
+          "command line")
+BASE = {"mva_tutorial.paths", "mva_tutorial.version", "mva_tutorial.progress",
+        "mva_tutorial.files"}
+COMMAND_LINE = {"mva_tutorial", "mva_tutorial.__main__"}  # and every package's cli / __main__
 
 
 def _module_name(path: Path) -> str:
@@ -122,6 +133,48 @@ def test_no_module_imports_a_private_name_of_another():
     assert offenders == {}
 
 
+
 def test_no_module_over_400_lines():
     sizes = {name: len(p.read_text(encoding="utf-8").splitlines()) for name, p in MODULES.items()}
     assert {n: s for n, s in sizes.items() if s > MAX_LINES} == {}
+
+
+def layer(name: str) -> str:
+    """The layer of module ``name`` (dotted): the base modules, the command line (the package's
+    namespace, ``__main__`` and every ``cli``), else its subpackage."""
+    if name in BASE:
+        return "base"
+    if name in COMMAND_LINE or name.rsplit(".", 1)[-1] in ("cli", "__main__"):
+        return "command line"
+    sub = name.split(".")[1]
+    if sub not in LAYERS:
+        raise AssertionError(f"{name} is in no layer: put it in a subpackage of {LAYERS[1:-1]}")
+    return sub
+
+
+def test_the_layer_of_a_module():
+    assert layer("mva_tutorial.ops.splat") == "ops"
+    assert layer("mva_tutorial.data.cli") == "command line"
+    assert layer("mva_tutorial.files") == "base"
+    with pytest.raises(AssertionError, match="in no layer"):
+        layer("mva_tutorial.somewhere_new")
+
+
+def test_every_import_goes_down_the_layers():
+    rank = {name: i for i, name in enumerate(LAYERS)}
+    upward = sorted(f"{name} ({layer(name)}) imports {dep} ({layer(dep)})"
+                    for name in MODULES for dep in _imports(name)[0]
+                    if rank[layer(dep)] > rank[layer(name)])
+    assert upward == []
+
+
+def test_the_layering_check_sees_an_upward_import():
+    rank = {name: i for i, name in enumerate(LAYERS)}
+    assert rank[layer("mva_tutorial.training.run_config")] > rank[layer("mva_tutorial.models.base")]
+
+
+def test_at_most_eight_modules_outside_the_subpackages():
+    top = sorted(p.name for p in ROOT.glob("*.py"))
+    assert len(top) <= MAX_TOP_LEVEL, top
+    assert {Path(n).stem for n in top} - {"__init__", "__main__"} == {
+        n.split(".")[1] for n in BASE}

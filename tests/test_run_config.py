@@ -10,7 +10,6 @@ from mva_tutorial.training import run_config
 from mva_tutorial.training.run_config import (
     PRESET_ALIASES,
     PRESETS,
-    RUN_CONFIGS,
     Preset,
     TrainConfig,
     dataset_config,
@@ -40,13 +39,6 @@ def test_aliases_name_one_preset():
 def test_unknown_preset_names_the_choices(bad):
     with pytest.raises(ValueError, match=r"choose one of \['paper', 'reduced', 'small', 'tiny'\]"):
         preset(bad)
-
-
-def test_run_configs_is_a_read_only_view_of_the_presets():
-    assert dict(RUN_CONFIGS) == PRESETS
-    assert RUN_CONFIGS["reduced"].model == "default"
-    with pytest.raises(TypeError):
-        RUN_CONFIGS["other"] = PRESETS["tiny"]
 
 
 def test_preset_is_frozen():

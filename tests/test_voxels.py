@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from mva_tutorial.ops import binvox
 from mva_tutorial.ops import voxels as V
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "real_meshes"
@@ -188,8 +189,8 @@ def test_binvox_round_trip(tmp_path):
     occ = rng.random((6, 6, 6)) < 0.3
     occ[0, 1, 2], occ[0, 2, 1] = True, False  # an asymmetric voxel to pin the axis order
     path = tmp_path / "x.binvox"
-    V.write_binvox(path, occ, [0.1, -0.2, 0.3], 1.5)
-    back, translate, scale = V.read_binvox(path)
+    binvox.write_binvox(path, occ, [0.1, -0.2, 0.3], 1.5)
+    back, translate, scale = binvox.read_binvox(path)
     assert np.array_equal(back, occ)
     assert np.allclose(translate, [0.1, -0.2, 0.3]) and scale == 1.5
     raw = path.read_bytes()
@@ -198,13 +199,13 @@ def test_binvox_round_trip(tmp_path):
     assert data[0 * 36 + 2 * 6 + 1] == 1  # stored index = x * w*h + z * w + y
     (tmp_path / "bad.binvox").write_bytes(b"hello\n")
     with pytest.raises(ValueError):
-        V.read_binvox(tmp_path / "bad.binvox")
+        binvox.read_binvox(tmp_path / "bad.binvox")
 
 
 def test_chair_matches_binvox():
     if not (REAL / "chair_model.obj").exists():
         pytest.skip("shared/real_meshes is absent")
-    occ_b, translate, scale = V.read_binvox(REAL / "chair_model.binvox")
+    occ_b, translate, scale = binvox.read_binvox(REAL / "chair_model.binvox")
     mesh = trimesh.load(REAL / "chair_model.obj", force="mesh")
     assert not mesh.is_watertight
     occ = V.voxelize_in_box(mesh, translate, scale, occ_b.shape[0])

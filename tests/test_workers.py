@@ -114,3 +114,31 @@ def test_the_worker_pool_shows_one_bar_over_objects(monkeypatch, capsys):
                               workers=2, verbose=True, image_metrics=False)
     assert len(bars) == 2 and not bars[-1].shown
     assert "evaluate 1 methods" not in capsys.readouterr().err
+
+
+def test_the_bar_waits_for_reports_still_on_their_way():
+    """A worker's result can reach the parent before its last progress reports do (they travel
+    on their own queue): the bar still ends at the total."""
+    import queue
+    import threading
+    from concurrent.futures import Future
+
+    from mva_tutorial.evaluation import workers
+
+    done = Future()
+    done.set_result({"piece": 1})
+    reports: queue.Queue = queue.Queue()
+    reports.put(2)
+    late = threading.Timer(0.3, lambda: (reports.put(3), reports.put(3)))
+    late.start()
+
+    class Bar:
+        n = 0
+
+        def update(self, k):
+            self.n += k
+
+    bar = Bar()
+    assert workers._gather([done], reports, bar, total=8) == [{"piece": 1}]
+    late.join()
+    assert bar.n == 8

@@ -93,8 +93,8 @@ def occupancy_probs(model, items: list[dict], lift_fn: Callable = lift) -> torch
 
 def occupancy_iou(model, val_items: list[dict], test_items: list[dict],
                   lift_fn: Callable = lift) -> tuple[float, float]:
-    """``(threshold, mean test IoU)``: the threshold of :data:`evaluate.THRESHOLDS` with the
-    best mean IoU on ``val_items``, and the mean IoU on ``test_items`` at it."""
+    """``(threshold, mean test IoU)``: the threshold of :data:`~mva_tutorial.ops.metrics.THRESHOLDS`
+    with the best mean IoU on ``val_items``, and the mean IoU on ``test_items`` at it."""
     vp, tp = occupancy_probs(model, val_items, lift_fn), occupancy_probs(model, test_items,
                                                                          lift_fn)
     vg = torch.stack([it["occupancy"] for it in val_items])

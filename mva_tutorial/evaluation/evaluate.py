@@ -38,17 +38,13 @@ import torch
 from ..data.sources import parse_data, prepare_data
 from ..models.methods import method_spec
 from ..models.pretrained import check_device, load_checkpoint, train_command
-from ..ops.metrics import THRESHOLDS, iou, occupancy_probs, per_category, subset_indices
 from ..paths import checkpoint_dir
 from ..progress import add_quiet_argument
 from ..training.run_config import TrainConfig, dataset_config, preset, preset_names
 from ..training.run_records import run_records
-from . import DEFAULT_VIEWS, evaluate_methods, evaluate_model, evaluate_split, write_results
+from . import DEFAULT_VIEWS, evaluate_split, write_results
 
-__all__ = ["THRESHOLDS", "DEFAULT_METHODS", "DEFAULT_VIEWS",
-           "evaluate_methods", "evaluate_model", "iou", "load_models", "main",
-           "occupancy_probs", "per_category", "reproduce_tables", "subset_indices",
-           "train_command"]
+__all__ = ["DEFAULT_METHODS", "load_models", "main", "reproduce_tables"]
 
 DEFAULT_METHODS = ("ours", "ours_nosym", "ours_cont", "dnp", "r2n2")
 

@@ -70,27 +70,45 @@ def _evaluate_part(models: dict, dataset_args: tuple, views, indices, device, ba
                             verbose=False, on_batch=report)
 
 
-def _gather(futures, queue, bar) -> list:
-    """The futures' results in order, advancing ``bar`` by the objects the workers report."""
+def _gather(futures, queue, bar, total: int) -> list:
+    """The futures' results in order, advancing ``bar`` by the objects the workers report
+    (``total`` in all). A worker's reports travel on their own queue, behind its result: once
+    every future is done the rest of the reports are waited for (up to 10 s each), so the bar
+    ends at ``total``."""
     import queue as queue_mod
     from concurrent.futures import FIRST_EXCEPTION, wait
 
+    seen = 0
     pending = set(futures)
     while pending:
         _, pending = wait(pending, timeout=0.5, return_when=FIRST_EXCEPTION)
         if any(f.done() and f.exception() is not None for f in futures):
             break
-        _drain(queue, bar, queue_mod.Empty)
-    _drain(queue, bar, queue_mod.Empty)
+        seen += _drain(queue, bar)
+    seen += _drain(queue, bar)
+    failed = any(f.exception() is not None for f in futures if f.done())
+    while not failed and seen < total:
+        try:
+            n = queue.get(timeout=10)
+        except queue_mod.Empty:
+            break
+        bar.update(n)
+        seen += n
     return [f.result() for f in futures]  # the first error, raised here
 
 
-def _drain(queue, bar, empty) -> None:
+def _drain(queue, bar) -> int:
+    """Advance ``bar`` by every report already on ``queue``; the objects counted."""
+    import queue as queue_mod
+
+    seen = 0
     while True:
         try:
-            bar.update(queue.get_nowait())
-        except empty:
-            return
+            n = queue.get_nowait()
+        except queue_mod.Empty:
+            return seen
+        bar.update(n)
+        seen += n
 
 
 def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence[int],
@@ -115,7 +133,8 @@ def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence
     t0 = time.time()
     ctx = multiprocessing.get_context("spawn")
     queue = ctx.Queue()
-    bar = tqdm(total=len(models) * len(views) * len(indices), unit="object",
+    total = len(models) * len(views) * len(indices)
+    bar = tqdm(total=total, unit="object",
                desc=f"evaluate {len(models)} methods x {len(views)} view counts", leave=False,
                disable=not progress_on(verbose))
     try:
@@ -124,7 +143,7 @@ def evaluate_methods_parallel(models: dict, dataset_args: tuple, views: Sequence
                 initargs=(queue,)) as pool:
             futures = [pool.submit(_evaluate_part, models, tuple(dataset_args), views, p,
                                    device, batch_size, image_metrics) for p in parts]
-            pieces = _gather(futures, queue, bar)
+            pieces = _gather(futures, queue, bar, total)
     finally:
         bar.close()
     results: dict = {}

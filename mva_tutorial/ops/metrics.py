@@ -1,8 +1,8 @@
 """The evaluation's primitives: voxel IoU, per-category means, batching a dataset, the
 threshold chosen on the validation split, a per-category subset.
 
-``train``, ``evaluate``, ``view_order``, ``ceiling``, the checks and the experiments import them
-from here; :mod:`mva_tutorial.evaluation.evaluate` re-exports them.
+``train``, ``evaluate``, ``view_order``, ``ceiling``, the checks and the notebooks import them
+from here.
 
 >>> pred = torch.zeros(1, 2, 2, 2, dtype=torch.bool); pred[0, 0] = True
 >>> round(float(iou(pred, torch.ones(1, 2, 2, 2, dtype=torch.bool))[0]), 2)

@@ -1,4 +1,4 @@
-"""Voxel grids: cell centres, occupancy of meshes, distance fields, surface samples, binvox.
+"""Voxel grids: cell centres, occupancy of meshes, distance fields, surface samples.
 
 Convention
 ----------
@@ -350,10 +350,3 @@ def surface_distance_reference(mesh: trimesh.Trimesh, points) -> np.ndarray:
         q = np.broadcast_to(p, (len(tris), 3))
         out[n] = np.linalg.norm(trimesh.triangles.closest_point(tris, q) - q, axis=1).min()
     return out
-
-
-# --------------------------------------------------------------------------- binvox
-
-
-# binvox files (the peer voxelizer's format) are read and written by binvox.py.
-from .binvox import read_binvox, write_binvox  # noqa: E402,F401

@@ -152,8 +152,6 @@ PRESETS: dict[str, Preset] = {
 }
 PRESET_ALIASES: dict[str, str] = {"small": "reduced"}  # alias -> preset name
 
-RUN_CONFIGS: Mapping[str, Preset] = types.MappingProxyType(PRESETS)  # read-only view
-
 
 def preset_names() -> list[str]:
     """Every name :func:`preset` accepts (presets and aliases), sorted: the ``--config``

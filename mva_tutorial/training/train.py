@@ -55,25 +55,19 @@ from ..progress import add_quiet_argument, progress_on
 from .mixed_precision import PRECISIONS
 from .run_config import (
     PRETRAIN_STEPS,
-    RUN_CONFIGS,
     TrainConfig,
     check_train_views,
-    cosine_schedule,
     preset,
     preset_names,
 )
-from .run_state import RunState, endless_batches, first_views, setup_run
+from .run_state import RunState, setup_run
 from .selection import joint_score, warmup_score
 from .train_step import train_step
 from .validation import validate, validate_warmup
 
-__all__ = ["PRETRAIN_STEPS", "RUN_CONFIGS", "RunState", "TrainConfig", "check_train_views",
+__all__ = ["PRETRAIN_STEPS", "RunState", "TrainConfig", "check_train_views",
            "finish_run", "main", "run_steps", "setup_run", "train", "validate",
            "validate_warmup"]
-
-# the names the pinned scripts of experiments/ import from this module
-_cosine, _batches, _first_views = cosine_schedule, endless_batches, first_views
-
 
 def _validate_step(state: RunState, warming: bool, bar) -> None:
     """The validation after ``state.step``, when one is due: the warm-up terms every

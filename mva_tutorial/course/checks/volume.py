@@ -257,7 +257,7 @@ def _as_float(check: str, x, what: str, case: str) -> float:
 def check_threshold_iou(fn: Callable, hidden: bool = False) -> None:
     """Check ``fn(val_probs, val_gt, test_probs, test_gt, thresholds) -> (threshold, test mean
     IoU)``: the threshold with the best mean per-object IoU on validation (the first one on a
-    tie), and the mean test IoU at it, with :func:`evaluate.iou` (IoU 1 for two empty grids).
+    tie), and the mean test IoU at it, with :func:`metrics.iou` (IoU 1 for two empty grids).
     Probabilities ``(N, R, R, R)`` float, ground truth ``(N, R, R, R)`` bool."""
     check = "check_threshold_iou"
     g = torch.Generator().manual_seed(7 + hidden_seed(hidden))
@@ -285,7 +285,7 @@ def check_threshold_iou(fn: Callable, hidden: bool = False) -> None:
                 hints.append("binarise with probs >= threshold (a probability equal to the "
                              "threshold counts as occupied), not >")
             for kw, hint in ((dict(empty=0.0), "IoU of two empty grids is 0 / 0: count it as 1 "
-                              "(a perfect prediction of nothing), as evaluate.iou does"),
+                              "(a perfect prediction of nothing), as metrics.iou does"),
                              (dict(pooled=True), "compute one IoU per object and average them "
                               "(mean per-object IoU), not one IoU of all cells pooled")):
                 if abs(t_got - _choose(vp, vg, ts, **kw)[1]) < 1e-6:
@@ -299,10 +299,10 @@ def check_threshold_iou(fn: Callable, hidden: bool = False) -> None:
                               + "".join(f"\n  Likely mistake: {h}" for h in hints))
         mistakes = [
             Mistake("IoU of two empty grids is 0 / 0: count it as 1 (a perfect prediction of "
-                    "nothing), as evaluate.iou does, never NaN or 0",
+                    "nothing), as metrics.iou does, never NaN or 0",
                     test=lambda x: bool(torch.isnan(x))),
             Mistake("IoU of two empty grids is 0 / 0: count it as 1 (a perfect prediction of "
-                    "nothing), as evaluate.iou does", wrong=_mean_iou(tp, tg, t_got, empty=0.0)),
+                    "nothing), as metrics.iou does", wrong=_mean_iou(tp, tg, t_got, empty=0.0)),
             Mistake("compute one IoU per object and average them (mean per-object IoU), not one "
                     "IoU of all cells pooled", wrong=_mean_iou(tp, tg, t_got, pooled=True)),
             Mistake("report the test IoU at the validation-chosen threshold, not the best test "
