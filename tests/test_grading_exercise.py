@@ -232,14 +232,14 @@ def test_torch_softmax_saved_or_reached_through_aten_is_refused_in_compositing(n
     assert not res.passed and "use your own implementation" in res.message, res.message
 
 
-def test_evaluate_iou_is_refused_in_threshold_iou():
+def test_the_package_iou_is_refused_in_threshold_iou():
     cell = """
     import numpy as np
-    from mva_tutorial.evaluation import evaluate
+    from mva_tutorial.ops import metrics
     def choose_threshold_and_iou(val_probs, val_gt, test_probs, test_gt, thresholds):
-        scores = [float(evaluate.iou(val_probs > t, val_gt).mean()) for t in thresholds]
+        scores = [float(metrics.iou(val_probs > t, val_gt).mean()) for t in thresholds]
         t = float(thresholds[int(np.argmax(scores))])
-        return t, float(evaluate.iou(test_probs > t, test_gt).mean())
+        return t, float(metrics.iou(test_probs > t, test_gt).mean())
     """
     res = run(cell, "threshold_iou", "choose_threshold_and_iou")
     assert not res.passed and "use your own implementation" in res.message, res.message

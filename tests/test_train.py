@@ -258,7 +258,7 @@ def test_validation_figures_equal_the_evaluation_on_the_same_objects():
     """The logged val_iou / val_l1x100 are the evaluation's IoU and L1 x100 on the first
     ``val_objects`` validation objects, and val_coord is L_c on them (single batch here)."""
     from mva_tutorial.data import MVADataset
-    from mva_tutorial.evaluation import evaluate
+    from mva_tutorial.evaluation import evaluate_model
     from mva_tutorial.models.methods import warmup_loss
     from mva_tutorial.training.train import validate, validate_warmup
 
@@ -266,7 +266,7 @@ def test_validation_figures_equal_the_evaluation_on_the_same_objects():
     model = build_model("ours", "tiny")
     val = MVADataset("val", 4, 5, config="tiny")
     got = validate(model, val, "cpu", 3)
-    ref = evaluate.evaluate_model(model.eval(), val, limit=3)
+    ref = evaluate_model(model.eval(), val, limit=3)
     assert got["val_iou"] == pytest.approx(sum(ref["iou"]) / 3, abs=1e-6)
     assert got["val_l1x100"] == pytest.approx(sum(ref["l1x100"]) / 3, rel=1e-5)
     warm = warmup_loss("ours", model)

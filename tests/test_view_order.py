@@ -3,7 +3,7 @@ from _inputs import tiny_model
 
 import mva_tutorial.evaluation.view_order as V
 from mva_tutorial.data import MVADataset
-from mva_tutorial.evaluation.evaluate import occupancy_probs
+from mva_tutorial.ops.metrics import occupancy_probs
 
 
 def test_view_orders_are_distinct_permutations_other_than_the_original():

@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from mva_tutorial.data import MVADataset
-from mva_tutorial.evaluation.evaluate import iou
 from mva_tutorial.models.methods import build_model
+from mva_tutorial.ops.metrics import iou
 from mva_tutorial.viz import widgets as W
 
 
