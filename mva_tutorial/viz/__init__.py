@@ -6,6 +6,7 @@ explorers (:mod:`.widgets`, imported on its own: it needs ipywidgets).
 The plots, drawings and the schematic are importable from ``mva_tutorial.viz``.
 """
 
+from ..namespace import lazy_exports
 from .figures import (
     occupancy_to_mesh,
     plot_closure,
@@ -34,3 +35,14 @@ __all__ = ["frustum_corners", "occupancy_to_mesh", "plot_camera_frustum", "plot_
            "plot_pipeline", "plot_pixel_convention", "plot_points_3d", "plot_points_in_grid",
            "plot_voxel_convention", "plot_voxels", "projected_silhouette", "set_axes_equal",
            "show_images", "show_render_grid"]
+
+_NAMES = {  # name -> the module of this package that defines it
+    "ARROWS": "pipeline", "BANDS": "pipeline", "HIGHLIGHT": "pipeline", "STAGES": "pipeline",
+    "Stage": "pipeline",
+    "coverage_text": "widgets", "draw_aggregation": "widgets", "draw_method_comparison": "widgets",
+    "iou_text": "widgets", "method_comparison_explorer": "widgets",
+    "method_predictions": "widgets", "plot_evidence_cells": "widgets",
+    "view_count_explorer": "widgets",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _NAMES)
