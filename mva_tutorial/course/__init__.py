@@ -10,7 +10,7 @@ from ..namespace import lazy_exports
 _NAMES = {  # name -> the module of this package that defines it
     "StudentNotebook": "assignments", "TAG": "assignments", "build": "assignments",
     "make_student_notebook": "assignments",
-    "JOINT_TERMS": "capstone", "forward": "capstone", "joint_objective": "capstone",
+    "JOINT_TERMS": "capstone", "joint_objective": "capstone",
     "occupancy_iou": "capstone", "occupancy_probs": "capstone", "train_whole_model": "capstone",
     "COLUMNS": "grading", "Item": "grading", "MAX_NOTEBOOK_BYTES": "grading",
     "check_out": "grading", "course_items": "grading", "escape_cell": "grading",

@@ -25,6 +25,7 @@ of the query cameras is the canonical frame.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -104,7 +105,8 @@ class MultiViewAggregator(VolumeModel):
         self.occupancy_head = OccupancyHead(c.volume_channels, c.occupancy_hidden)
 
     def forward(self, rgb: torch.Tensor, mask: torch.Tensor,
-                view_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                view_mask: torch.Tensor | None = None,
+                lift_fn: Callable = lift) -> dict[str, torch.Tensor]:
         """Aggregate K views of each of B objects.
 
         Args:
@@ -112,6 +114,10 @@ class MultiViewAggregator(VolumeModel):
             mask: ``(B, K, 1, H, W)`` foreground masks, bool or float.
             view_mask: optional ``(B, K)`` bool/float, which views are real (padding views
                 are ignored); default all.
+            lift_fn: the lifting of eqs. 3-4, called as ``lift_fn(coords, probs, feats,
+                masks, R, n_cont, types) -> (V_k, W_k)`` with the arguments of
+                :func:`~mva_tutorial.ops.splat.lift` (the default); notebook 09 passes the
+                student's own.
 
         Returns:
             A dict: ``coords (B, K, G, 3, H, W)``, ``probs (B, K, G, H, W)``,
@@ -131,8 +137,8 @@ class MultiViewAggregator(VolumeModel):
         c_s, p_s = (coords.detach(), probs.detach()) if c.detach_coords else (coords, probs)
         dt = splat_dtype(feats)  # under autocast (CUDA), the splat still runs in float32
         with torch.autocast(feats.device.type, enabled=False):
-            v_k, w_k = lift(c_s.to(dt), p_s.to(dt), feats.to(dt), m.to(dt), c.resolution,
-                            n_cont=c.n_cont, types=c.types)
+            v_k, w_k = lift_fn(c_s.to(dt), p_s.to(dt), feats.to(dt), m.to(dt), c.resolution,
+                               c.n_cont, tuple(c.types))
         vm = None if view_mask is None else as_float_mask(view_mask, rgb)
         v_bar, w_bar = aggregate(v_k, w_k, view_mask=vm)  # (B, Cf, R^3), (B, 1, R^3)
         # W_bar grows with the number of views and of foreground pixels; h_psi reads it on a

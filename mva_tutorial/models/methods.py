@@ -15,6 +15,7 @@ and the default weight of every term. ``train`` sums ``weight * term``.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -46,17 +47,39 @@ def _view_loss(model: nn.Module, out: dict, batch: dict) -> torch.Tensor:
     return (views - batch["novel_rgb"]).abs().mean()
 
 
-def _symmetry_terms(config, coords: torch.Tensor, probs: torch.Tensor,
-                    batch: dict) -> dict[str, torch.Tensor]:
+def _symmetry_terms(types: Sequence[str], n_cont: int, coords: torch.Tensor,
+                    probs: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:
     """L_c and L_s of f_theta's ``coords (B*K, G, 3, H, W)`` and ``probs (B*K, G, H, W)``."""
     k = batch["rgb"].shape[1]
     mask = batch["mask"].flatten(0, 1)  # (B*K, 1, H, W)
     target = batch["nocs"].flatten(0, 1) - 0.5  # centred canonical coordinates
     field = batch["distance_field"].repeat_interleave(k, dim=0)  # (B*K, 1, S, S, S)
-    return {"coord": coord_loss(coords, probs, target, mask, types=config.types,
-                                min_coord_weight=1.0 / len(config.types)),
-            "spurious": spurious_loss(coords, probs, field, mask, n=config.n_cont,
-                                      types=config.types)}
+    return {"coord": coord_loss(coords, probs, target, mask, types=types,
+                                min_coord_weight=1.0 / len(types)),
+            "spurious": spurious_loss(coords, probs, field, mask, n=n_cont, types=types)}
+
+
+def joint_terms(out: dict, views: torch.Tensor, batch: dict, types: Sequence[str] = TYPES,
+                n_cont: int = 16) -> dict[str, torch.Tensor]:
+    """The four terms of ours' joint objective (section 3.3): ``coord`` (L_c), ``spurious``
+    (L_s), ``vol`` (L_vol) and ``view`` (L_vs), unweighted.
+
+    Args:
+        out: the model's output: ``coords (B, K, G, 3, H, W)``, ``probs (B, K, G, H, W)``,
+            ``occupancy_logits (B, 1, R, R, R)``.
+        views: ``(B, V, 3, H, W)``, the novel views rendered from ``out["volume"]``.
+        batch: a collated batch (``rgb``, ``mask``, ``nocs``, ``distance_field``,
+            ``occupancy``, ``novel_rgb``).
+        types, n_cont: the model's symmetry types and the continuous closure's points
+            (``model.config.types``, ``model.config.n_cont``).
+
+    :class:`TrainingLoss` computes these for training; notebook 09's capstone for the
+    student's model, with the same numbers (``tests/test_capstone.py``).
+    """
+    return {**_symmetry_terms(types, n_cont, out["coords"].flatten(0, 1),
+                              out["probs"].flatten(0, 1), batch),
+            "vol": occupancy_loss(out["occupancy_logits"], batch["occupancy"]),
+            "view": (views - batch["novel_rgb"]).abs().mean()}
 
 
 class TrainingLoss(nn.Module):
@@ -74,13 +97,9 @@ class TrainingLoss(nn.Module):
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         m = self.model
-        c = m.config
         out = m(batch["rgb"], batch["mask"])
-        return {
-            **_symmetry_terms(c, out["coords"].flatten(0, 1), out["probs"].flatten(0, 1), batch),
-            "vol": occupancy_loss(out["occupancy_logits"], batch["occupancy"]),
-            "view": _view_loss(m, out, batch),
-        }
+        views = m.render(out["volume"], batch["K"], batch["novel_cam2world"])  # (B, V, 3, H, W)
+        return joint_terms(out, views, batch, m.config.types, m.config.n_cont)
 
 
 class CoordWarmup(nn.Module):
@@ -111,7 +130,8 @@ class CoordWarmup(nn.Module):
         self.shares = foreground_shares(probs, mask)
         if self.uniform_types:
             probs = torch.full_like(probs, 1.0 / probs.shape[1])
-        return _symmetry_terms(self.config, out["coords"], probs, batch)
+        c = self.config
+        return _symmetry_terms(c.types, c.n_cont, out["coords"], probs, batch)
 
 
 def foreground_shares(probs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -20,7 +20,7 @@ import torch
 
 from .input_checks import check_shape
 
-__all__ = ["THRESHOLDS", "batches", "choose_threshold", "iou", "occupancy_probs",
+__all__ = ["THRESHOLDS", "batches", "best_threshold", "choose_threshold", "iou", "occupancy_probs",
            "per_category", "subset_indices"]
 
 THRESHOLDS = tuple(np.round(np.arange(0.05, 0.96, 0.05), 2).tolist())
@@ -65,6 +65,19 @@ def choose_threshold(model, val_set, device="cpu", thresholds=THRESHOLDS) -> tup
     Returns ``(threshold, mean IoU at it)``.
     """
     probs, gts, _ = occupancy_probs(model, val_set, device)
+    return best_threshold(probs, gts, thresholds)
+
+
+def best_threshold(probs: torch.Tensor, gts: torch.Tensor, thresholds=THRESHOLDS
+                   ) -> tuple[float, float]:
+    """The threshold of ``thresholds`` with the best mean IoU of ``probs (N, R, R, R) >= t``
+    against ``gts (N, R, R, R)`` bool (the first on a tie), and that mean IoU.
+
+    >>> g = torch.zeros(1, 2, 2, 2, dtype=torch.bool); g[0, 0] = True
+    >>> p = torch.full((1, 2, 2, 2), 0.2); p[0, 0] = 0.6
+    >>> best_threshold(p, g, (0.1, 0.5))
+    (0.5, 1.0)
+    """
     scores = [float(iou(probs >= t, gts).mean()) for t in thresholds]
     best = int(np.argmax(scores))
     return float(thresholds[best]), scores[best]

@@ -45,6 +45,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
                        "torch.nn.functional:binary_cross_entropy",
                        "torch:binary_cross_entropy_with_logits"),
     "threshold_iou": ("mva_tutorial.ops.metrics:choose_threshold",
+                      "mva_tutorial.ops.metrics:best_threshold",
                       "mva_tutorial.ops.metrics:iou"),
     "ray_points": ("mva_tutorial.models.renderer:ray_points",
                    "mva_tutorial.ops.camera:camera_rays"),
@@ -53,6 +54,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     "dnp_lift": ("mva_tutorial.models.dnp:DepthPoseModel.lift_from",),
     "joint_loss": ("mva_tutorial.course.capstone:joint_objective",
                    "mva_tutorial.models.methods:TrainingLoss.forward",
+                   "mva_tutorial.models.methods:joint_terms",
                    "mva_tutorial.models.methods:_symmetry_terms",
                    "mva_tutorial.models.methods:_view_loss"),
 }
