@@ -107,7 +107,7 @@ class CoordWarmup(nn.Module):
 
     Holds only ``model.encoder`` (so DistributedDataParallel synchronises just f_theta) and
     costs about a sixth of a joint step: no splat, no 3D UNet, no renderer. ``train`` runs
-    ``pretrain_steps`` of it before the joint steps (README "Training").
+    ``pretrain_steps`` of it before the joint steps (docs/training.md, "Two stages").
 
     With ``uniform_types`` set (the first part of the type schedule,
     :data:`~mva_tutorial.training.run_config.UNIFORM_TYPES`), L_c and L_s see ``P^g = 1 / G`` for
