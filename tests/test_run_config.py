@@ -135,7 +135,7 @@ def test_presets_are_hashable_and_carry_the_equal_budgets():
 
 
 def test_the_paper_preset_counts_epochs_unless_steps_are_given():
-    from mva_tutorial.training.run_state import steps_from_epochs, steps_per_epoch
+    from mva_tutorial.training.run_config import steps_from_epochs, steps_per_epoch
 
     cfg = TrainConfig.from_preset("paper")
     assert cfg.epochs == (2.0, 12.0) and cfg.batch_size == 8

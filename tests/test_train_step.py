@@ -74,7 +74,7 @@ def test_a_model_that_does_not_fit_the_data_is_refused_before_training():
 
     from mva_tutorial.data import get_config
     from mva_tutorial.models.methods import model_config
-    from mva_tutorial.training.run_state import check_model_fits_data
+    from mva_tutorial.training.run_config import check_model_fits_data
 
     check_model_fits_data(model_config("ours", "paper"), get_config("paper"))
     with pytest.raises(ValueError, match=r"image_size 64 \(the data's 32\), resolution 32"):

@@ -26,8 +26,8 @@ import time
 
 import torch
 
-from .run_config import TrainConfig
-from .run_state import first_views, steps_per_epoch, to_device
+from .run_config import TrainConfig, steps_per_epoch
+from .run_state import first_views, to_device
 
 BYTES_PER_PARAMETER = 16  # fp32 weight, gradient and Adam's two moments
 

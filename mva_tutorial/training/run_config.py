@@ -305,3 +305,51 @@ def cosine_schedule(steps: int):
     (1.0, 0.55, 0.1)
     """
     return lambda s: 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(s, steps) / max(1, steps)))
+
+
+def check_model_fits_data(model_config, dataset_config) -> None:
+    """``ValueError`` when the model's image size or grid is not the dataset's: caught before
+    the first step, not at the evaluation."""
+    pairs = (("image_size", dataset_config.image_size), ("resolution", dataset_config.grid))
+    wrong = [f"{name} {getattr(model_config, name)} (the data's {value})" for name, value in pairs
+             if getattr(model_config, name) != value]
+    if wrong:
+        raise ValueError(f"the model does not fit the {dataset_config.name} data: "
+                         f"{', '.join(wrong)}; use a preset whose model and data agree")
+
+
+def steps_per_epoch(n_train: int, batch_size: int, world: int = 1) -> int:
+    """Whole batches in one pass over ``n_train`` objects on ``world`` processes (the last,
+    incomplete batch is dropped); ``ValueError`` when not even one fits.
+
+    >>> steps_per_epoch(1000, 8), steps_per_epoch(1000, 8, world=4)
+    (125, 31)
+    """
+    per_epoch = n_train // (batch_size * world)
+    if per_epoch == 0:
+        raise ValueError(f"the training split has {n_train} objects, fewer than one batch of "
+                         f"{batch_size} on each of {world} process(es) (incomplete batches are "
+                         "dropped); lower --batch-size or use more objects")
+    return per_epoch
+
+
+def steps_from_epochs(cfg: TrainConfig, n_train: int, world: int = 1) -> TrainConfig:
+    """``cfg`` with its step counts from its ``epochs`` ``(warm-up, joint)`` and ``n_train``
+    training objects at ``cfg.batch_size`` on ``world`` processes; ``cfg`` as it is without.
+    An entry None keeps that stage's step count (``--steps`` or ``--pretrain-steps`` given).
+
+    >>> c = TrainConfig(batch_size=8, epochs=(2.0, 12.0))
+    >>> steps_from_epochs(c, 1000).pretrain_steps, steps_from_epochs(c, 1000).steps
+    (250, 1500)
+    >>> steps_from_epochs(TrainConfig(batch_size=8, steps=2, epochs=(2.0, None)), 1000).steps
+    2
+    """
+    per_epoch = steps_per_epoch(n_train, cfg.batch_size, world)
+    if cfg.epochs is None:
+        return cfg
+    warm, joint = cfg.epochs
+    if (warm is not None and warm < 0) or (joint is not None and joint <= 0):
+        raise ValueError(f"epochs must be (warm-up >= 0, joint > 0), got {cfg.epochs}")
+    return dataclasses.replace(
+        cfg, pretrain_steps=cfg.pretrain_steps if warm is None else round(warm * per_epoch),
+        steps=cfg.steps if joint is None else max(1, round(joint * per_epoch)))

@@ -51,9 +51,11 @@ from .resume_state import BatchStream, config_difference, rng_state, set_rng_sta
 from .run_config import (
     TrainConfig,
     check_fraction,
+    check_model_fits_data,
     check_train_views,
     cosine_schedule,
     preset,
+    steps_from_epochs,
     uniform_type_steps,
 )
 from .selection import BestState
@@ -79,54 +81,6 @@ def first_views(batch: dict, k: int) -> dict:
     ``cam2world``, ``nocs``, ``depth`` and ``view_ids`` (the loader shuffles their order)."""
     keys = ("rgb", "mask", "cam2world", "nocs", "depth", "view_ids")
     return {n: v[:, :k] if n in keys else v for n, v in batch.items()}
-
-
-def check_model_fits_data(model_config, dataset_config) -> None:
-    """``ValueError`` when the model's image size or grid is not the dataset's: caught before
-    the first step, not at the evaluation."""
-    pairs = (("image_size", dataset_config.image_size), ("resolution", dataset_config.grid))
-    wrong = [f"{name} {getattr(model_config, name)} (the data's {value})" for name, value in pairs
-             if getattr(model_config, name) != value]
-    if wrong:
-        raise ValueError(f"the model does not fit the {dataset_config.name} data: "
-                         f"{', '.join(wrong)}; use a preset whose model and data agree")
-
-
-def steps_per_epoch(n_train: int, batch_size: int, world: int = 1) -> int:
-    """Whole batches in one pass over ``n_train`` objects on ``world`` processes (the last,
-    incomplete batch is dropped); ``ValueError`` when not even one fits.
-
-    >>> steps_per_epoch(1000, 8), steps_per_epoch(1000, 8, world=4)
-    (125, 31)
-    """
-    per_epoch = n_train // (batch_size * world)
-    if per_epoch == 0:
-        raise ValueError(f"the training split has {n_train} objects, fewer than one batch of "
-                         f"{batch_size} on each of {world} process(es) (incomplete batches are "
-                         "dropped); lower --batch-size or use more objects")
-    return per_epoch
-
-
-def steps_from_epochs(cfg: TrainConfig, n_train: int, world: int = 1) -> TrainConfig:
-    """``cfg`` with its step counts from its ``epochs`` ``(warm-up, joint)`` and ``n_train``
-    training objects at ``cfg.batch_size`` on ``world`` processes; ``cfg`` as it is without.
-    An entry None keeps that stage's step count (``--steps`` or ``--pretrain-steps`` given).
-
-    >>> c = TrainConfig(batch_size=8, epochs=(2.0, 12.0))
-    >>> steps_from_epochs(c, 1000).pretrain_steps, steps_from_epochs(c, 1000).steps
-    (250, 1500)
-    >>> steps_from_epochs(TrainConfig(batch_size=8, steps=2, epochs=(2.0, None)), 1000).steps
-    2
-    """
-    per_epoch = steps_per_epoch(n_train, cfg.batch_size, world)
-    if cfg.epochs is None:
-        return cfg
-    warm, joint = cfg.epochs
-    if (warm is not None and warm < 0) or (joint is not None and joint <= 0):
-        raise ValueError(f"epochs must be (warm-up >= 0, joint > 0), got {cfg.epochs}")
-    return dataclasses.replace(
-        cfg, pretrain_steps=cfg.pretrain_steps if warm is None else round(warm * per_epoch),
-        steps=cfg.steps if joint is None else max(1, round(joint * per_epoch)))
 
 
 def endless_batches(dataset, cfg: TrainConfig, world: int, rank: int,
@@ -260,21 +214,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     (:func:`~mva_tutorial.models.pretrained.check_out_folder`). Logs the ``start`` (``resume``)
     event into ``<method>_log.running.jsonl``.
     """
-    spec = method_spec(cfg.method)  # ValueError for an unknown method
-    if cfg.steps < 0 or cfg.pretrain_steps < 0:
-        raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
-                         f"{cfg.pretrain_steps}")
-    check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
-    check_positive_int(cfg.workers, "workers (--workers)", minimum=0)
-    check_positive_int(cfg.batch_size, "batch_size (--batch-size)")
-    check_positive_int(cfg.val_every, "val_every (--val-every)")
-    cfg = dataclasses.replace(cfg, data=str(parse_data(cfg.data)))  # ValueError: a bad --data
-    cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
-    model_kw = _model_options(cfg, spec)
-    run = preset(cfg.config)  # ValueError naming the presets
-    cfg = dataclasses.replace(cfg, config=run.name)  # an alias (small) logs as its preset
-    lo, hi = check_train_views(cfg.train_views)
-    model_config(cfg.method, run.model, **model_kw)  # --types, early
+    cfg, run, model_kw, (lo, hi) = _checked_options(cfg)
     if device == "cuda" and not torch.cuda.is_available():
         raise ValueError("--device cuda was asked for but torch.cuda.is_available() is False")
     check_out_folder(out, cfg.method, resume, overwrite)
@@ -288,61 +228,24 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     torch.manual_seed(cfg.seed + rank)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-
-    # rank 0 builds the data once; the other ranks find it built after the barrier
-    root = prepare_data(cfg.data, run.dataset, splits=("train", "val")) if rank == 0 else None
-    if world > 1:
-        dist.barrier()
-    if root is None:
-        root = prepare_data(cfg.data, run.dataset, splits=("train", "val"))
-    train_set = data.MVADataset("train", hi, cfg.n_novel, config=run.dataset, root=root,
-                                views="random", build=False,  # every view, in random order
-                                lazy=cfg.workers > 0)  # workers read the files themselves
-    val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=run.dataset, root=root,
-                              build=False)
+    train_set, val_set = _open_datasets(cfg, run.dataset, hi, rank, world)
     cfg = steps_from_epochs(cfg, len(train_set), world)  # a preset in epochs: the paper's
     gen = torch.Generator().manual_seed(cfg.seed)  # the shuffling of both stages' batches
 
     torch.manual_seed(cfg.seed)  # identical initial weights on every rank
     model = build_model(cfg.method, run.model, **model_kw).to(dev)
     check_model_fits_data(model.config, data.get_config(run.dataset))
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_schedule(cfg.steps))
-    warm = warmup_loss(cfg.method, model) if cfg.pretrain_steps > 0 else None
+    opt, sched, warm, warm_opt, warm_sched = _optimisers(cfg, model)
     n_warm = cfg.pretrain_steps if warm is not None else 0  # 3D-R2N2 has no warm-up stage
-    warm_opt = warm_sched = None
-    if warm is not None:  # its own optimiser and cosine schedule, over f_theta (DnP: its nets)
-        warm_opt = torch.optim.Adam(warm.parameters(), lr=cfg.lr)
-        warm_sched = torch.optim.lr_scheduler.LambdaLR(warm_opt, cosine_schedule(n_warm))
-    step = 0
     files = overwrite_files(out, cfg.method) if overwrite else run_files(out, cfg.method)
-    last, log_path = files["last"], files["running_log"]
-    if resume and not last.exists() and rank == 0:
-        print(f"--resume: no {last} yet, starting from step 0", file=sys.stderr)
     states = {"optimizer": opt, "scheduler": sched}
     if warm is not None:
         states.update(warm_optimizer=warm_opt, warm_scheduler=warm_sched)
     scaler = grad_scaler(cfg.precision, dev)  # fp16 only: its loss scale is resumed too
     if scaler is not None:
         states["grad_scaler"] = scaler
-    seconds_before, extra = 0.0, {}
-    if resume and last.exists():
-        extra = resume_extra(last)
-        changed = config_difference(extra.get("train_config"), dataclasses.asdict(cfg),
-                                    defaults=dataclasses.asdict(TrainConfig()))
-        if changed:
-            raise ValueError(f"--resume: {last} was written by a run with another config "
-                             f"({'; '.join(changed)}); resume with the same options, or start "
-                             "again with --overwrite")
-        step = load_resume(last, model, states, dev, f"{cfg.method} run of --config {cfg.config}")
-        seconds_before = resume_seconds(last)
-        if "rng" not in extra:  # an older resume file: fresh draws, not the first steps' again
-            gen.manual_seed(cfg.seed + step)
-            torch.manual_seed(cfg.seed + step)
-        if rank == 0 and not log_path.exists() and files["log"].exists() and not overwrite:
-            shutil.copyfile(files["log"], log_path)  # continue the finished run's log
-    elif rank == 0 and log_path.exists():
-        log_path.unlink()  # an unfinished log of an earlier --overwrite run
+    step, seconds_before, extra = _resume_point(cfg, files, model, states, dev, gen, rank,
+                                                resume, overwrite)
     best = BestState(files["best"])
     if rank == 0 and (step == 0 or (best.latest_step() or 0) > step):
         # a run from step 0 selects among its own states only, and a resumed one never among
@@ -386,3 +289,84 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
                "torch": torch.__version__, "commit": source_commit()})
     model.train()
     return state
+
+
+def _checked_options(cfg: TrainConfig) -> tuple[TrainConfig, object, dict, tuple[int, int]]:
+    """``cfg`` checked and completed before anything is built: ``(cfg, the preset, the model
+    options, (fewest, most) input views)``."""
+    spec = method_spec(cfg.method)  # ValueError for an unknown method
+    if cfg.steps < 0 or cfg.pretrain_steps < 0:
+        raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
+                         f"{cfg.pretrain_steps}")
+    check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
+    check_positive_int(cfg.workers, "workers (--workers)", minimum=0)
+    check_positive_int(cfg.batch_size, "batch_size (--batch-size)")
+    check_positive_int(cfg.val_every, "val_every (--val-every)")
+    cfg = dataclasses.replace(cfg, data=str(parse_data(cfg.data)))  # ValueError: a bad --data
+    cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
+    model_kw = _model_options(cfg, spec)
+    run = preset(cfg.config)  # ValueError naming the presets
+    cfg = dataclasses.replace(cfg, config=run.name)  # an alias (small) logs as its preset
+    lo, hi = check_train_views(cfg.train_views)
+    model_config(cfg.method, run.model, **model_kw)  # --types, early
+    return cfg, run, model_kw, (lo, hi)
+
+
+def _open_datasets(cfg: TrainConfig, dataset: str, most_views: int, rank: int,
+                   world: int) -> tuple[data.MVADataset, data.MVADataset]:
+    """The training and validation sets; rank 0 builds the data once, the other ranks find
+    it built after the barrier."""
+    root = prepare_data(cfg.data, dataset, splits=("train", "val")) if rank == 0 else None
+    if world > 1:
+        dist.barrier()
+    if root is None:
+        root = prepare_data(cfg.data, dataset, splits=("train", "val"))
+    train_set = data.MVADataset("train", most_views, cfg.n_novel, config=dataset, root=root,
+                                views="random", build=False,  # every view, in random order
+                                lazy=cfg.workers > 0)  # workers read the files themselves
+    val_set = data.MVADataset("val", cfg.n_views, cfg.n_novel, config=dataset, root=root,
+                              build=False)
+    return train_set, val_set
+
+
+def _optimisers(cfg: TrainConfig, model: torch.nn.Module) -> tuple:
+    """``(opt, sched, warm, warm_opt, warm_sched)``: Adam with the cosine schedule for the
+    joint stage; the warm-up loss module with its own (None when the method has none or
+    ``pretrain_steps`` is 0)."""
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_schedule(cfg.steps))
+    warm = warmup_loss(cfg.method, model) if cfg.pretrain_steps > 0 else None
+    warm_opt = warm_sched = None
+    if warm is not None:  # its own optimiser and cosine schedule, over f_theta (DnP: its nets)
+        warm_opt = torch.optim.Adam(warm.parameters(), lr=cfg.lr)
+        warm_sched = torch.optim.lr_scheduler.LambdaLR(warm_opt,
+                                                       cosine_schedule(cfg.pretrain_steps))
+    return opt, sched, warm, warm_opt, warm_sched
+
+
+def _resume_point(cfg: TrainConfig, files: dict, model, states: dict, dev, gen, rank: int,
+                  resume: bool, overwrite: bool) -> tuple[int, float, dict]:
+    """``(step, seconds so far, the resume file's extra)``: the resume file's, loaded into
+    ``model`` and ``states``, with ``resume`` and a resume file; ``(0, 0.0, {})`` otherwise.
+    Refuses a resume file of another config; keeps the running log in step."""
+    last, log_path = files["last"], files["running_log"]
+    if resume and not last.exists() and rank == 0:
+        print(f"--resume: no {last} yet, starting from step 0", file=sys.stderr)
+    if not (resume and last.exists()):
+        if rank == 0 and log_path.exists():
+            log_path.unlink()  # an unfinished log of an earlier --overwrite run
+        return 0, 0.0, {}
+    extra = resume_extra(last)
+    changed = config_difference(extra.get("train_config"), dataclasses.asdict(cfg),
+                                defaults=dataclasses.asdict(TrainConfig()))
+    if changed:
+        raise ValueError(f"--resume: {last} was written by a run with another config "
+                         f"({'; '.join(changed)}); resume with the same options, or start "
+                         "again with --overwrite")
+    step = load_resume(last, model, states, dev, f"{cfg.method} run of --config {cfg.config}")
+    if "rng" not in extra:  # an older resume file: fresh draws, not the first steps' again
+        gen.manual_seed(cfg.seed + step)
+        torch.manual_seed(cfg.seed + step)
+    if rank == 0 and not log_path.exists() and files["log"].exists() and not overwrite:
+        shutil.copyfile(files["log"], log_path)  # continue the finished run's log
+    return step, resume_seconds(last), extra
