@@ -151,7 +151,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m mva_tutorial evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--methods", default=",".join(DEFAULT_METHODS))
-    p.add_argument("--views", default="1,2,3,4,5")
+    p.add_argument("--views", default=",".join(map(str, DEFAULT_VIEWS)))
     p.add_argument("--split", default="test", choices=["val", "test"])
     p.add_argument("--out", default="results")
     p.add_argument("--device", default="cpu")
@@ -175,8 +175,9 @@ def main(argv=None) -> int:
         views = [int(v) for v in args.views.split(",")]
     except ValueError:
         p.error(f"--views must be comma-separated ints, got {args.views!r}")
-    if not views or any(not 1 <= k <= 5 for k in views):
-        p.error(f"--views must lie in 1..5 (the input views of a dataset item), got {views}")
+    if not views or any(not 1 <= k <= max(DEFAULT_VIEWS) for k in views):
+        p.error(f"--views must lie in 1..{max(DEFAULT_VIEWS)} (the input views of a dataset "
+                f"item), got {views}")
     for name in ("limit", "per_category", "threads"):
         value = getattr(args, name)
         if value is not None and value < 1:

@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
+from ..data.config import INPUT_VIEWS
 from ..ops.frustum import reuse_frustum
 from ..ops.metrics import batches, iou
 from ..progress import progress_on
@@ -22,7 +23,7 @@ from ..progress import progress_on
 __all__ = ["DEFAULT_VIEWS", "batch_metrics", "check_compatible", "evaluate_methods",
            "evaluate_model", "format_means"]
 
-DEFAULT_VIEWS = (1, 2, 3, 4, 5)
+DEFAULT_VIEWS = tuple(range(1, len(INPUT_VIEWS) + 1))  # 1 to 5: every input view count
 
 
 def batch_metrics(model, batch: dict, image_metrics: bool, n_views: int | None = None) -> dict:

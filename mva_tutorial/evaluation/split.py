@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-from ..data import MVADataset
+from ..data import NOVEL_VIEWS, MVADataset
 from ..ops.metrics import subset_indices
 from .results import EvaluationResults
 from .scoring import DEFAULT_VIEWS, evaluate_methods
@@ -44,14 +44,15 @@ def evaluate_split(models: dict, methods: Sequence[str] | None = None,
     Returns the :class:`EvaluationResults` (``missing`` and ``checkpoints`` left empty).
     """
     views = sorted({int(k) for k in views})
-    dataset = MVADataset(split, n_views=max(views), n_novel=5, config=config, root=root,
+    n_novel = len(NOVEL_VIEWS)
+    dataset = MVADataset(split, n_views=max(views), n_novel=n_novel, config=config, root=root,
                          build=root is None)
     idx = subset_indices(dataset, per_category, limit)
     if not models:
         metrics = {}
     elif workers > 1:
-        metrics = evaluate_methods_parallel(models, (split, max(views), 5, config, root), views,
-                                            idx, device, workers=workers, verbose=verbose)
+        metrics = evaluate_methods_parallel(models, (split, max(views), n_novel, config, root),
+                                            views, idx, device, workers=workers, verbose=verbose)
     else:
         metrics = evaluate_methods(models, dataset, views, idx, device, verbose=verbose)
     order = {}

@@ -18,7 +18,7 @@ import types
 from collections.abc import Mapping
 
 from ..data.config import CONFIGS as DATASET_CONFIGS
-from ..data.config import DatasetConfig
+from ..data.config import INPUT_VIEWS, NOVEL_VIEWS, DatasetConfig
 from ..models.methods import MODEL_SIZES
 from ..ops.input_checks import check_positive_int
 
@@ -217,7 +217,7 @@ class TrainConfig:
     batch_size: int = 4
     n_views: int = 4  # views per object at validation
     train_views: tuple[int, int] = (4, 4)  # input views per step: K = 4 (paper section 4)
-    n_novel: int = 5
+    n_novel: int = len(NOVEL_VIEWS)
     lr: float = 1e-3
     val_every: int = 250
     val_objects: int = 65
@@ -290,10 +290,11 @@ def check_train_views(views) -> tuple[int, int]:
             views = None
     ok = (isinstance(views, (tuple, list)) and len(views) == 2
           and all(isinstance(v, int) and not isinstance(v, bool) for v in views)
-          and 1 <= views[0] <= views[1] <= 5)
+          and 1 <= views[0] <= views[1] <= len(INPUT_VIEWS))
     if not ok:
-        raise ValueError(f"train views must be K or LO-HI with 1 <= LO <= HI <= 5 (the "
-                         f"dataset's input views), e.g. 4 or 1-5; got {views!r}")
+        n = len(INPUT_VIEWS)
+        raise ValueError(f"train views must be K or LO-HI with 1 <= LO <= HI <= {n} (the "
+                         f"dataset's input views), e.g. 4 or 1-{n}; got {views!r}")
     return int(views[0]), int(views[1])
 
 
