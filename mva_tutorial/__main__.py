@@ -33,6 +33,7 @@ from pathlib import Path
 from .paths import cache_dir, checkpoint_dir
 from .progress import add_quiet_argument
 from .training.run_config import dataset_config, preset, preset_names
+from .user_errors import run_command
 from .version import __version__
 
 
@@ -209,11 +210,8 @@ def main(argv=None) -> int:
         selfcheck()
         print("self-check passed")
         return 0
-    try:
-        return reproduce(args.out, args.train, args.config, args.checkpoints, args.data)
-    except (ValueError, OSError) as e:  # a user's error: one line, no traceback
-        print(f"mva_tutorial reproduce: error: {e}", file=sys.stderr)
-        return 2
+    return run_command("mva_tutorial reproduce", reproduce, args.out, args.train, args.config,
+                       args.checkpoints, args.data)
 
 
 def add_book_arguments(b: argparse.ArgumentParser) -> None:

@@ -17,7 +17,7 @@ MAX_LINES = 400  # the house style's small modules
 LAYERS = ("base", "ops", "data", "models", "viz", "training", "evaluation", "course", "publish",
           "command line")
 BASE = {"mva_tutorial.paths", "mva_tutorial.version", "mva_tutorial.progress",
-        "mva_tutorial.files", "mva_tutorial.namespace"}
+        "mva_tutorial.files", "mva_tutorial.namespace", "mva_tutorial.user_errors"}
 COMMAND_LINE = {"mva_tutorial", "mva_tutorial.__main__"}  # and every package's cli / __main__
 
 

@@ -14,10 +14,10 @@ A corrupt or missing file met while loading is reported by name, with this comma
 from __future__ import annotations
 
 import argparse
-import sys
 
 from ..progress import add_quiet_argument
 from ..training.run_config import dataset_config, preset_names
+from ..user_errors import run_command
 from .config import CONFIGS
 from .manifest import SPLITS
 from .procedural import build
@@ -40,15 +40,15 @@ def main(argv=None) -> int:
                    help="procedural (default) or shapenet:PATH[:SYNSETS]: a ShapeNetCore v1 or "
                         "v2 tree, rendered at --config's size into the cache (all splits)")
     args = p.parse_args(argv)
-    try:
+
+    def job() -> int:
         if parse_data(args.data).kind != "procedural":
             root = prepare_data(args.data, dataset_config(args.config), workers=args.workers)
             print(f"ShapeNet renders in {root}")
             return 0
         report = build(dataset_config(args.config), args.out, args.workers,
                        tuple(args.splits.split(",")))
-    except (ValueError, OSError) as e:  # a user's error: one line, no traceback
-        print(f"mva_tutorial.data: error: {e}", file=sys.stderr)
-        return 2
-    print(report.summary())
-    return 0
+        print(report.summary())
+        return 0
+
+    return run_command("mva-tutorial data", job)

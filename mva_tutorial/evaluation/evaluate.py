@@ -42,6 +42,7 @@ from ..paths import checkpoint_dir
 from ..progress import add_quiet_argument
 from ..training.run_config import TrainConfig, dataset_config, preset, preset_names
 from ..training.run_records import run_records
+from ..user_errors import run_command
 from . import DEFAULT_VIEWS, evaluate_split, write_results
 
 __all__ = ["DEFAULT_METHODS", "load_models", "main", "reproduce_tables"]
@@ -189,11 +190,7 @@ def main(argv=None) -> int:
         p.error("--methods is empty; name at least one of " + ",".join(DEFAULT_METHODS))
     if args.checkpoints is not None and not Path(args.checkpoints).is_dir():
         p.error(f"--checkpoints {args.checkpoints} is not a folder")
-    try:
-        return _main(args, views, methods)
-    except (ValueError, OSError) as e:  # a user's error: one line, no traceback
-        print(f"mva-tutorial evaluate: error: {e}", file=sys.stderr)
-        return 2
+    return run_command("mva-tutorial evaluate", _main, args, views, methods)
 
 
 def _main(args, views: list[int], methods: list[str]) -> int:

@@ -32,13 +32,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from collections.abc import Iterable, Sequence
 
 import torch
 
 from ..ops.input_checks import check_shape
 from ..ops.symmetry import coord_loss, spurious_loss
+from ..user_errors import run_command
 
 
 @torch.no_grad()
@@ -348,10 +348,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     t.add_argument("--views", type=int, default=4, help="input views per object (default 4)")
     t.add_argument("--json", action="store_true", help="print the report as JSON")
     args = p.parse_args(argv)
-    try:
+
+    def job() -> int:
         report = report_checkpoint(args.checkpoint, args.split, args.views)
-    except (ValueError, OSError) as e:
-        print(f"mva-tutorial types: error: {e}", file=sys.stderr)
-        return 2
-    print(json.dumps(report.to_dict(), indent=1) if args.json else format_report(report))
-    return 0
+        print(json.dumps(report.to_dict(), indent=1) if args.json else format_report(report))
+        return 0
+
+    return run_command("mva-tutorial types", job)

@@ -26,6 +26,7 @@ import nbformat
 
 from ..files import atomic_write_text
 from ..paths import notebook_dir
+from ..user_errors import run_command
 
 
 def select_notebooks(numbers: str | None = None, folder: str | Path | None = None) -> list[Path]:
@@ -98,16 +99,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--overwrite", action="store_true",
                    help="replace notebooks of the same name already in --out")
     args = p.parse_args(argv)
-    try:
+
+    def job() -> int:
         written = copy_notebooks(args.out, args.notebooks, student=args.student,
                                  overwrite=args.overwrite)
-    except (ValueError, OSError) as e:
-        print(f"mva-tutorial notebooks: error: {e}", file=sys.stderr)
-        return 2
-    kind = "student" if args.student else "complete"
-    print(f"wrote {len(written)} {kind} notebooks to {args.out}; open them with "
-          f"jupyter lab {args.out}")
-    return 0
+        kind = "student" if args.student else "complete"
+        print(f"wrote {len(written)} {kind} notebooks to {args.out}; open them with "
+              f"jupyter lab {args.out}")
+        return 0
+
+    return run_command("mva-tutorial notebooks", job)
 
 
 if __name__ == "__main__":

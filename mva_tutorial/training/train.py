@@ -52,6 +52,7 @@ from ..models.methods import METHODS
 from ..models.pretrained import save_checkpoint
 from ..ops.metrics import choose_threshold
 from ..progress import add_quiet_argument, progress_on
+from ..user_errors import run_command
 from .mixed_precision import PRECISIONS
 from .run_config import (
     PRETRAIN_STEPS,
@@ -291,11 +292,7 @@ def main(argv=None) -> int:
     p.add_argument("--dump-params", action="store_true", help=argparse.SUPPRESS)
     add_quiet_argument(p)
     args = p.parse_args(argv)
-    try:
-        return _main(args)
-    except (ValueError, OSError) as e:  # a user's error: one line, no traceback
-        print(f"mva-tutorial train: error: {e}", file=sys.stderr)
-        return 2
+    return run_command("mva-tutorial train", _main, args)
 
 
 def _main(args) -> int:
