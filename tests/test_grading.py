@@ -68,10 +68,12 @@ def test_a_wrapper_around_the_reference_fails_its_check(exercise):
 
 
 def test_the_package_has_no_reference_of_the_threshold_exercise_to_wrap():
-    """threshold_iou's package counterpart, metrics.choose_threshold, takes a model and a data
-    set, so no wrapper of the exercise's signature exists; it is forbidden all the same, with
-    metrics.iou (metrics.iou), which the exercise's text asks the student to write."""
+    """threshold_iou's package counterparts, metrics.choose_threshold (a model and a data set)
+    and metrics.best_threshold (one split's probabilities), have other signatures, so no
+    wrapper of the exercise's exists; they are forbidden all the same, with metrics.iou, which
+    the exercise's text asks the student to write."""
     assert checks.FORBIDDEN["threshold_iou"] == ("mva_tutorial.ops.metrics:choose_threshold",
+                                                 "mva_tutorial.ops.metrics:best_threshold",
                                                  "mva_tutorial.ops.metrics:iou")
     assert set(WRAPPERS) | {"threshold_iou"} == set(checks.EXERCISES)
 
