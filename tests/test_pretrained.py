@@ -10,10 +10,8 @@ from mva_tutorial.models.pretrained import (
     CHECKPOINT_FORMAT,
     checkpoint_digest,
     load_checkpoint,
-    main,
     save_checkpoint,
     state_digest,
-    upgrade_checkpoint,
 )
 from mva_tutorial.paths import checkpoint_dir
 
@@ -75,27 +73,14 @@ def test_the_digest_is_required(tiny_ckpt, tmp_path):
         load_checkpoint(tmp_path / "nodigest.pt")
 
 
-def test_format_1_is_refused_with_the_upgrade_command_and_upgrades(tiny_ckpt, tmp_path, capsys):
+def test_another_format_is_refused_with_what_to_do(tiny_ckpt, tmp_path):
     ckpt = torch.load(tiny_ckpt, weights_only=True)
     old = {k: v for k, v in ckpt.items() if k != "sha256"}
     old.update(format=1, state_sha256=state_digest(old["state_dict"]))
     torch.save(old, tmp_path / "v1.pt")
-    with pytest.raises(ValueError, match="format 1.*mva_tutorial.models.pretrained upgrade"):
+    with pytest.raises(ValueError, match=f"format 1, this package reads format "
+                                         f"{CHECKPOINT_FORMAT}; retrain it"):
         load_checkpoint(tmp_path / "v1.pt")
-    assert main(["upgrade", str(tmp_path / "v1.pt")]) == 0
-    model, meta = load_checkpoint(tmp_path / "v1.pt")
-    assert meta["format"] == CHECKPOINT_FORMAT and meta["step"] == 3
-    sd = torch.load(tiny_ckpt, weights_only=True)["state_dict"]
-    assert all(torch.equal(sd[k], meta["state_dict"][k]) for k in sd)
-    # a format-1 file whose weights no longer match their own checksum is not upgraded
-    bad = dict(old, state_dict=dict(old["state_dict"]))
-    key = next(k for k, v in bad["state_dict"].items() if v.is_floating_point() and v.dim())
-    bad["state_dict"][key] = bad["state_dict"][key] + 1
-    torch.save(bad, tmp_path / "bad.pt")
-    with pytest.raises(ValueError, match="cannot be upgraded"):
-        upgrade_checkpoint(tmp_path / "bad.pt")
-    assert main(["upgrade", str(tmp_path / "bad.pt")]) == 2
-    assert "cannot be upgraded" in capsys.readouterr().err
 
 
 def test_checkpoint_files_get_the_umask_mode(tmp_path):
@@ -166,8 +151,10 @@ def test_a_resume_file_round_trips_and_refuses_another_config(tmp_path):
         load_resume(path, other, {}, "cpu", "run")
 
 
-def test_a_checkpoint_without_an_occlusion_field_loads_as_local(tmp_path):
-    """Checkpoints written before the occlusion field hold the "local" occlusion network."""
+def test_a_config_without_its_occlusion_field_never_loads_as_another_network(tmp_path):
+    """A config missing a field takes the field's default; for the renderer's occlusion network
+    that default ("ray") has other weights than "local", so such a file is refused by its
+    shapes, never loaded as the wrong network."""
     from mva_tutorial.models.pretrained import DIGEST_KEY, checkpoint_digest
 
     model = build_model("ours", "tiny", occlusion="local")
@@ -176,6 +163,6 @@ def test_a_checkpoint_without_an_occlusion_field_loads_as_local(tmp_path):
     del ckpt["model_config"]["occlusion"]
     ckpt[DIGEST_KEY] = checkpoint_digest(ckpt)
     torch.save(ckpt, path)
-    loaded, _ = load_checkpoint(path)
-    assert loaded.config.occlusion == "local" and len(loaded.renderer.score_net.context) == 0
+    with pytest.raises(ValueError):
+        load_checkpoint(path)
     assert build_model("ours", "tiny").config.occlusion == "ray"  # the default

@@ -45,7 +45,6 @@ _NAMES = {  # name -> the module of this package that defines it
     "read_checkpoint": "pretrained", "resume_extra": "pretrained", "resume_seconds": "pretrained",
     "run_files": "pretrained", "save_checkpoint": "pretrained", "save_resume": "pretrained",
     "state_digest": "pretrained", "train_command": "pretrained",
-    "upgrade_checkpoint": "pretrained",
     "ConvGRU3d": "r2n2", "R2N2Config": "r2n2", "R2N2Model": "r2n2", "ViewEncoder": "r2n2",
     "gru_reference": "r2n2",
     "DepthScoreNet": "renderer", "ImageDecoder": "renderer", "OCCLUSION": "renderer",

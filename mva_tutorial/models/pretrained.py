@@ -12,21 +12,14 @@ A run of ``train`` writes into its ``--out`` the files of :func:`run_files`; its
 the optimisers' and schedulers' states, the step and the model config, is written atomically (an
 interrupted save never truncates the previous one) and is read back with an error that says what
 is wrong with it and what to do.
-
-Command line (adds the digest to a checkpoint of format 1, after checking its weights' own
-digest where it has one)::
-
-    python -m mva_tutorial.models.pretrained upgrade PATH [PATH ...]
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import hashlib
 import json
 import os
-import sys
 from pathlib import Path
 
 import torch
@@ -84,29 +77,6 @@ def save_checkpoint(model, path: str | os.PathLike, method: str, step: int, trai
             "model_class": type(model).__name__, "model_config": model.config.to_dict(),
             "state_dict": state, "step": int(step), "train_config": tc,
             "manifest_hash": manifest_hash, "threshold": float(model.threshold)}
-    ckpt[DIGEST_KEY] = checkpoint_digest(ckpt)
-    return atomic_torch_save(ckpt, path)
-
-
-def upgrade_checkpoint(path: str | os.PathLike) -> Path:
-    """Rewrite a format-1 checkpoint at ``path`` in the current format, in place and atomically:
-    the same weights (bit for bit) and fields, plus the digest over all of them.
-
-    A format-1 file that carries ``state_sha256`` must match it; one without it has nothing to
-    check against, so upgrade only a file whose source you trust. ``ValueError`` otherwise.
-    """
-    path = Path(path)
-    ckpt = _read(path)
-    if ckpt.get("format") == CHECKPOINT_FORMAT:
-        _verify_digest(ckpt, path)
-        return path
-    if ckpt.get("format") != 1 or not isinstance(ckpt.get("state_dict"), dict):
-        raise ValueError(f"{path} is not a checkpoint of format 1 or {CHECKPOINT_FORMAT}")
-    old = ckpt.pop("state_sha256", None)
-    if old is not None and state_digest(ckpt["state_dict"]) != old:
-        raise ValueError(f"{path} is corrupt: its weights do not match the checksum saved with "
-                         "them; it cannot be upgraded")
-    ckpt["format"] = CHECKPOINT_FORMAT
     ckpt[DIGEST_KEY] = checkpoint_digest(ckpt)
     return atomic_torch_save(ckpt, path)
 
@@ -186,14 +156,10 @@ def load_checkpoint(path: str | os.PathLike,
     dev = check_device(device)
     path = Path(path)
     ckpt = _read(path)
-    if isinstance(ckpt, dict) and ckpt.get("format") == 1 and "state_dict" in ckpt:
-        raise ValueError(f"{path} has checkpoint format 1, whose config no checksum covers; "
-                         f"if you trust its source, run `python -m mva_tutorial.models.pretrained "
-                         f"upgrade {path}` (it checks the weights' own checksum), or retrain it")
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         fmt = ckpt.get("format") if isinstance(ckpt, dict) else "?"
         raise ValueError(f"{path} has checkpoint format {fmt}, this package reads format "
-                         f"{CHECKPOINT_FORMAT}")
+                         f"{CHECKPOINT_FORMAT}; retrain it with this version")
     _verify_digest(ckpt, path)
     missing = [k for k in ("package_version", "method", "model_config", "state_dict",
                            "threshold") if k not in ckpt]
@@ -220,10 +186,7 @@ def load_checkpoint(path: str | os.PathLike,
                          "diverged or the file is damaged: retrain it")
     try:
         # the checkpoint's own config (its types too: train --types) over the method's defaults
-        # a config without "occlusion" comes from a checkpoint written before the field
-        # existed, whose renderer is the "local" occlusion network
-        saved_config = {"occlusion": "local", **ckpt["model_config"]}
-        config = spec.config_class.from_dict({**spec.fixed, **saved_config})
+        config = spec.config_class.from_dict({**spec.fixed, **ckpt["model_config"]})
         check_state_shapes(spec.model_class, config, saved, path)  # before any allocation
         model = spec.model_class(config)
         state = {k: v.float() if v.is_floating_point() else v for k, v in saved.items()}
@@ -310,11 +273,8 @@ def load_resume(path: str | os.PathLike, model: nn.Module, states: dict, device,
     changed = sorted(k for k in set(saved or {}) | set(now) if k != "threshold"
                      and (saved or now).get(k) != now.get(k))
     if changed:
-        hint = (" (a resume file without an occlusion field comes from a run of the 'local' "
-                "occlusion network, not the default 'ray' one)"
-                if "occlusion" in changed and "occlusion" not in (saved or {}) else "")
-        raise ValueError(f"{path} was written for another model config (differs in {changed})"
-                         f"{hint}; delete it or pick another --out")
+        raise ValueError(f"{path} was written for another model config (differs in {changed}); "
+                         "delete it or pick another --out")
     try:
         model.load_state_dict(state["model"])
         for name, obj in states.items():
@@ -364,25 +324,3 @@ def check_out_folder(out: str | os.PathLike, method: str, resume: bool = False,
         raise FileExistsError(f"{out} already holds {', '.join(found)} of the {method} run; pass "
                               "--resume to continue it, --overwrite to replace it, or another "
                               "--out")
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m mva_tutorial.models.pretrained",
-                                description="Checkpoint maintenance.")
-    sub = p.add_subparsers(dest="cmd", required=True)
-    up = sub.add_parser("upgrade", help="add the current format's checksum to format-1 files")
-    up.add_argument("paths", nargs="+")
-    args = p.parse_args(argv)
-    status = 0
-    for path in args.paths:
-        try:
-            upgrade_checkpoint(path)
-            print(f"{path}: format {CHECKPOINT_FORMAT}, checksum verified")
-        except (ValueError, OSError) as e:
-            print(f"mva_tutorial.models.pretrained: error: {e}", file=sys.stderr)
-            status = 2
-    return status
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -60,7 +60,7 @@ def run_record(checkpoint: str | os.PathLike) -> dict:
         "warmup_steps": int(warm or 0),
         "joint_steps": cfg.get("steps"),
         "step": ckpt.get("step"),
-        "occlusion": model_cfg.get("occlusion", "local"),  # written before the field: local
+        "occlusion": model_cfg["occlusion"],
         "cpu": "+".join(cpus),
         "minutes": None if "seconds" not in done else round(done["seconds"] / 60, 1),
         "selected": {r["selected_stage"]: r["step"] for r in log
