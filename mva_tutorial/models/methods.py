@@ -73,7 +73,7 @@ def joint_terms(out: dict, views: torch.Tensor, batch: dict, types: Sequence[str
         types, n_cont: the model's symmetry types and the continuous closure's points
             (``model.config.types``, ``model.config.n_cont``).
 
-    :class:`TrainingLoss` computes these for training; notebook 09's capstone for the
+    :class:`JointLoss` computes these for training; notebook 09's capstone for the
     student's model, with the same numbers (``tests/test_capstone.py``).
     """
     return {**_symmetry_terms(types, n_cont, out["coords"].flatten(0, 1),
@@ -83,17 +83,27 @@ def joint_terms(out: dict, views: torch.Tensor, batch: dict, types: Sequence[str
 
 
 class TrainingLoss(nn.Module):
-    """Wraps a model so that one ``forward(batch)`` returns the loss terms of a training step.
+    """The base of every method's loss: wraps a model so that one ``forward(batch)`` returns
+    the loss terms of a training step (a dict of scalar tensors, unweighted).
 
     Everything that has parameters runs inside this forward, so DistributedDataParallel can
-    wrap it and synchronise every gradient. This one is ours: L_c, L_s, L_vol and L_vs.
-    L_c keeps every type's coordinates learning (``min_coord_weight = 1 / G``; see
-    :func:`~mva_tutorial.ops.symmetry.coord_loss`); for ``ours_nosym`` (G = 1) that is equation 1.
+    wrap it and synchronise every gradient. :class:`JointLoss` is ours, :class:`DnPLoss` and
+    :class:`R2N2Loss` the baselines'.
     """
 
     def __init__(self, model: nn.Module):
         super().__init__()
         self.model = model
+
+    def forward(self, batch: dict) -> dict[str, torch.Tensor]:
+        raise NotImplementedError(f"{type(self).__name__} must define forward(batch)")
+
+
+class JointLoss(TrainingLoss):
+    """Ours' joint objective (section 3.3): L_c, L_s, L_vol and L_vs (:func:`joint_terms`).
+    L_c keeps every type's coordinates learning (``min_coord_weight = 1 / G``; see
+    :func:`~mva_tutorial.ops.symmetry.coord_loss`); for ``ours_nosym`` (G = 1) that is equation 1.
+    """
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         m = self.model
@@ -202,13 +212,13 @@ class MethodSpec:
 _OURS_WEIGHTS = dict(coord=1.0, spurious=1.0, vol=1.0, view=1.0)
 
 METHODS: dict[str, MethodSpec] = {
-    "ours": MethodSpec(MultiViewAggregator, ModelConfig, TrainingLoss, _OURS_WEIGHTS,
+    "ours": MethodSpec(MultiViewAggregator, ModelConfig, JointLoss, _OURS_WEIGHTS,
                        dict(types=TYPES), "the paper's model, all five symmetry types",
                        warmup_class=CoordWarmup),
-    "ours_nosym": MethodSpec(MultiViewAggregator, ModelConfig, TrainingLoss, _OURS_WEIGHTS,
+    "ours_nosym": MethodSpec(MultiViewAggregator, ModelConfig, JointLoss, _OURS_WEIGHTS,
                              dict(types=("identity",)), "ours, one coordinate per pixel",
                              warmup_class=CoordWarmup),
-    "ours_cont": MethodSpec(MultiViewAggregator, ModelConfig, TrainingLoss, _OURS_WEIGHTS,
+    "ours_cont": MethodSpec(MultiViewAggregator, ModelConfig, JointLoss, _OURS_WEIGHTS,
                             dict(types=("rot_cont_z",)),
                             "ours with the single type rot_cont_z: every pixel splatted as a "
                             "ring about z (the ablation between ours_nosym and ours)",

@@ -53,7 +53,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
                   "mva_tutorial.models.renderer:_composite") + _SOFTMAX,
     "dnp_lift": ("mva_tutorial.models.dnp:DepthPoseModel.lift_from",),
     "joint_loss": ("mva_tutorial.course.capstone:joint_objective",
-                   "mva_tutorial.models.methods:TrainingLoss.forward",
+                   "mva_tutorial.models.methods:JointLoss.forward",
                    "mva_tutorial.models.methods:joint_terms",
                    "mva_tutorial.models.methods:_symmetry_terms",
                    "mva_tutorial.models.methods:_view_loss"),

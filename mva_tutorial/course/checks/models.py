@@ -188,7 +188,7 @@ def check_joint_loss(fn: Callable, hidden: bool = False) -> None:
     """Check ``fn(out, views, batch, weights) -> dict`` with the terms ``coord`` (L_c with
     every type's coordinate gradient at least 1 / G), ``spurious`` (L_s), ``vol`` (L_vol),
     ``view`` (L_vs, mean L1 of the rendered novel views) and ``total`` (their weighted sum),
-    against :class:`methods.TrainingLoss`'s terms, values and the gradient of ``total``."""
+    against :class:`methods.JointLoss`'s terms, values and the gradient of ``total``."""
     check = "check_joint_loss"
     g = torch.Generator().manual_seed(24 + hidden_seed(hidden))
     ones = dict.fromkeys(JOINT_TERMS, 1.0)
