@@ -185,6 +185,7 @@ def test_solution_regions_need_nbgrader_metadata_and_masters_are_never_overwritt
     assert not any(tmp_path.iterdir())  # nothing half-written
 
 
+@pytest.mark.slow  # builds student notebooks in a subprocess, 7 s
 def test_cli_builds_the_chosen_notebooks_with_a_summary(tmp_path):
     out = tmp_path / "student"
     res = subprocess.run([sys.executable, "-m", "mva_tutorial", "assignments", "build", "--out",

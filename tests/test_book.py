@@ -54,6 +54,7 @@ def book_site(tmp_path_factory) -> Path:
 
 book_site_info: dict = {}
 
+@pytest.mark.slow  # the site of notebook 01, executed: 20 s
 def test_book_writes_index_and_a_page_with_embedded_figures(book_site):
     index = book_site / "index.html"
     page = book_site / f"{NOTEBOOK}.html"
@@ -71,6 +72,7 @@ def test_book_writes_index_and_a_page_with_embedded_figures(book_site):
     assert "02_nocs_rendering.html" not in home  # only the notebooks asked for
 
 
+@pytest.mark.slow  # the site of notebook 01, executed: 20 s
 def test_the_public_site_has_no_solution_and_reads_offline(book_site):
     from mva_tutorial.course.markers import BEGIN, END
     from mva_tutorial.publish.notebook_files import select_notebooks
@@ -104,6 +106,7 @@ def test_the_public_site_has_no_solution_and_reads_offline(book_site):
     assert 'href="index.html"' in text and 'rel="index"' in text
 
 
+@pytest.mark.slow  # the site of notebook 01, executed: 20 s
 def test_an_unchanged_rebuild_comes_from_the_cache(book_site):
     """Every notebook of the second build is taken from the cache, none executed (its time is
     a measurement, docs/performance.md, not an assertion)."""

@@ -253,6 +253,7 @@ def _children(pid):
     return kids
 
 
+@pytest.mark.slow  # seconds of killed and restarted processes
 def test_a_killed_build_resumes_with_only_the_unfinished_objects(tmp_path):
     import os
     import signal

@@ -130,6 +130,7 @@ except OSError:
 '''
 
 
+@pytest.mark.slow  # a sandboxed grading run, 15 s
 @pytest.mark.skipif(not NAMESPACES, reason="needs root and unshare (docs/course.md)")
 def test_a_forged_row_after_exit_and_an_overwritten_victim_change_nothing(tmp_path):
     src = _source(tmp_path)
@@ -153,6 +154,7 @@ def test_a_forged_row_after_exit_and_an_overwritten_victim_change_nothing(tmp_pa
     assert grading.totals(rows)["z_victim"][0] == 19
 
 
+@pytest.mark.slow  # seconds of killed and restarted processes
 def test_a_killed_run_resumes_without_regrading_the_finished_students(tmp_path):
     src = _source(tmp_path)
     subs = tmp_path / "subs"
@@ -207,6 +209,7 @@ def test_duplicated_and_metadata_less_cells_are_graded_with_a_warning(tmp_path):
     assert "metadata was lost" in by[("lost", "closure")]["message"]
 
 
+@pytest.mark.slow  # grades a class on a full tmpfs, 7 s
 def test_a_full_disk_is_one_line_and_exit_2(tmp_path):
     from _full_disk import full_tmpfs, last_line
 

@@ -385,6 +385,7 @@ def test_an_allocation_past_the_address_space_limit_fails_cleanly(tmp_path):
     assert res.passed, res.message
 
 
+@pytest.mark.slow  # waits for the grader's time limit
 def test_an_infinite_loop_hits_the_time_limit():
     res = run("while True:\n    pass\n", timeout=3)
     assert not res.passed and res.message == "time limit of 3 s exceeded"

@@ -107,6 +107,7 @@ def _weights(path):
     return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
 
 
+@pytest.mark.slow  # seconds of killed and restarted processes
 def test_a_killed_and_resumed_training_ends_bit_identical(tmp_path):
     code, err = _train(tmp_path / "whole")
     assert code == 0, err[-2000:]
@@ -136,6 +137,7 @@ def test_a_killed_and_resumed_training_ends_bit_identical(tmp_path):
     assert code != 0 and "seed 0 -> 1" in err
 
 
+@pytest.mark.slow  # seconds of killed and restarted processes
 def test_a_killed_overwrite_leaves_the_old_resume_files(tmp_path):
     code, err = _train(tmp_path / "run")
     assert code == 0, err[-2000:]

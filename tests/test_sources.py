@@ -55,6 +55,7 @@ def tree(tmp_path_factory):
     return write_shapenet_tree(tmp_path_factory.mktemp("shapenet") / "ShapeNetCore.v2", 6)
 
 
+@pytest.mark.slow  # renders a ShapeNet tree, 5 s
 def test_the_tree_builds_once_with_the_papers_splits(tree, tmp_path, monkeypatch):
     monkeypatch.setenv("MVA_TUTORIAL_CACHE", str(tmp_path / "cache"))
     root = prepare_data(f"shapenet:{tree}", "tiny")

@@ -45,6 +45,7 @@ def test_parallel_evaluation_equals_the_serial_one():
             assert par["ours"][k][key] == serial["ours"][k][key], key
 
 
+@pytest.mark.slow  # starts a worker pool, 10 s
 def test_the_workers_start_with_the_huge_page_tunable(monkeypatch):
     """The pool's processes start (and its tasks are submitted) inside
     allocator.large_pages_for_children, and the parent's environment comes back."""
@@ -81,6 +82,7 @@ def test_the_workers_start_with_the_huge_page_tunable(monkeypatch):
     assert "GLIBC_TUNABLES" not in os.environ
 
 
+@pytest.mark.slow  # starts two worker pools, 6 s
 def test_the_worker_pool_shows_one_bar_over_objects(monkeypatch, capsys):
     """The workers report each finished batch; the parent's one bar counts every object of
     every method and view count, and ``--quiet`` (TQDM_DISABLE) turns it off."""
