@@ -142,6 +142,16 @@ def test_the_wheel_works_from_outside_the_checkout(wheel_venv, tmp_path):
     file, checkout = where.stdout.split()
     assert not file.startswith(str(REPO)) and checkout == "False", where.stdout
 
+    # every data file of the package (the site's templates) is in the installed copy
+    pkg = REPO / "mva_tutorial"
+    ours = {str(f.relative_to(pkg)) for f in pkg.rglob("*")
+            if f.is_file() and f.suffix not in (".py", ".pyc") and "bundled" not in f.parts}
+    code = ("import pathlib, mva_tutorial as m; r = pathlib.Path(m.__file__).parent; "
+            "print('\\n'.join(str(f.relative_to(r)) for f in r.rglob('*') if f.is_file()))")
+    listed = _run([str(python), "-c", code], tmp_path)
+    assert listed.returncode == 0, listed.stderr
+    assert ours and ours <= set(listed.stdout.splitlines()), ours - set(listed.stdout.splitlines())
+
     status = _run([str(bin_dir / "mva-tutorial"), "status"], tmp_path)
     assert status.returncode == 0, status.stderr
     assert "ours.pt" in status.stdout and "r2n2.pt" in status.stdout
