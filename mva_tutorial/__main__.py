@@ -10,12 +10,14 @@
   ``--checkpoints DIR``); ``--train`` retrains every method at that preset first.
 - ``train``, ``evaluate``, ``data``, ``assignments``: the commands of
   :mod:`mva_tutorial.training.train`, :mod:`mva_tutorial.evaluation.evaluate`,
-  :mod:`mva_tutorial.data` and
-  :mod:`mva_tutorial.course.assignments`, with their own options (``mva-tutorial train --help``);
-  the ``python -m mva_tutorial train`` forms are the same commands.
-- ``types CHECKPOINT [--split val]``: the type audit, ``python -m mva_tutorial.evaluation.analysis
-  types`` (:mod:`mva_tutorial.evaluation.type_report`): does f_theta put its probability on each
+  :mod:`mva_tutorial.data` and :mod:`mva_tutorial.course.assignments`, with their own options
+  (``mva-tutorial train --help``); the ``python -m mva_tutorial train`` forms are the same
+  commands.
+- ``types CHECKPOINT [--split val]``: the type audit
+  (:mod:`mva_tutorial.evaluation.type_report`): does f_theta put its probability on each
   object's cheapest symmetry type?
+- ``ceiling``: the same refinement trained on fixed liftings, which half limits the IoU
+  (:mod:`mva_tutorial.evaluation.ceiling`).
 - ``book --out DIR [--notebooks 01,03] [--instructor]``: the tutorial as a static site that
   reads offline (:mod:`mva_tutorial.publish.book`).
 - ``notebooks --out DIR [--student]``: copies the notebooks into a folder to work in

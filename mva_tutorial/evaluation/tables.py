@@ -50,7 +50,7 @@ def metric_rows(results: Mapping[str, Mapping[int, Mapping]], metric: str) -> li
     """Rows ``(method, views, category, value)`` of one metric.
 
     ``results[method][views]`` is a dict of per-object lists with ``metric`` and ``category``
-    (what :func:`mva_tutorial.evaluation.evaluate.evaluate_model` returns).
+    (what :func:`mva_tutorial.evaluation.evaluate_model` returns).
     """
     rows: list[Row] = []
     for method, by_views in results.items():
