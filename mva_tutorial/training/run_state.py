@@ -276,11 +276,7 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
         shuffle_gen=gen, replaces=run_files(out, cfg.method) if overwrite else None,
         scaler=scaler)
     if "rng" in extra:  # exactly where the killed run stopped
-        set_rng_state(extra["rng"], {"views": state.view_rng})
-        gen.set_state(extra["shuffle"])
-        warm_next = step < n_warm  # the stream that runs next restores the shuffling
-        state.warm_batches.load_state_dict(extra["batches"]["warm"], warm_next)
-        state.joint_batches.load_state_dict(extra["batches"]["joint"], not warm_next)
+        _restore_streams(state, extra)
     # a resumed run says so: its log may repeat the steps after the checkpoint
     state.log({"event": "start" if step == 0 else "resume", "step": step,
                "config": dataclasses.asdict(cfg), "version": __version__,
@@ -289,6 +285,16 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
                "torch": torch.__version__, "commit": source_commit()})
     model.train()
     return state
+
+
+def _restore_streams(state: RunState, extra: dict) -> None:
+    """The random states and both batch streams of a resume file's ``extra``, so that the run
+    goes on with the draws the killed run would have made."""
+    set_rng_state(extra["rng"], {"views": state.view_rng})
+    state.shuffle_gen.set_state(extra["shuffle"])
+    warm_next = state.step < state.n_warm  # the stream that runs next restores the shuffling
+    state.warm_batches.load_state_dict(extra["batches"]["warm"], warm_next)
+    state.joint_batches.load_state_dict(extra["batches"]["joint"], not warm_next)
 
 
 def _checked_options(cfg: TrainConfig) -> tuple[TrainConfig, object, dict, tuple[int, int]]:

@@ -222,6 +222,17 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m mva_tutorial train", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    _what_to_train(p)
+    _where_it_goes(p)
+    _how_it_runs(p)
+    add_quiet_argument(p)
+    args = p.parse_args(argv)
+    return run_command("mva-tutorial train", _main, args)
+
+
+def _what_to_train(p: argparse.ArgumentParser) -> None:
+    """The options of what to train."""
+    p = p.add_argument_group("what to train")
     p.add_argument("--method", default="ours", choices=sorted(METHODS),
                    help="what to train: ours (default), ours_nosym, ours_cont (rot_cont_z only), "
                         "dnp (Depth and Pose) or "
@@ -230,31 +241,16 @@ def main(argv=None) -> int:
                    help="the preset: reduced (default, the shipped CPU recipe; its alias "
                         "small), tiny (seconds) or paper (the paper's scale: 224 x 224, 56 x 56 "
                         "rays of 64 samples, steps from epochs; for --data shapenet:PATH)")
-    p.add_argument("--out", default="runs",
-                   help="output folder (default: runs; the shipped checkpoints were trained "
-                        "into data_small/checkpoints)")
+    p.add_argument("--data", default="procedural",
+                   help="the objects: procedural (default, the package's 13 categories) or "
+                        "shapenet:PATH[:SYNSETS], a ShapeNetCore v1 or v2 tree, rendered once "
+                        "into the cache (mva_tutorial.data.sources)")
     p.add_argument("--steps", type=int, default=None,
                    help="joint steps (default: the method's equal-budget count in the config, "
                         "run_config.BUDGET_STEPS)")
     p.add_argument("--pretrain-steps", type=int, default=None,
                    help="warm-up steps of the per-pixel networks alone, before the joint steps "
                         "(default: the config's; 0 for none)")
-    p.add_argument("--workers", type=int, default=0,
-                   help="DataLoader worker processes that read and batch the objects (default "
-                        "0: in the training process, everything in memory; N > 0: each object "
-                        "read from its file when drawn, batches pinned for a GPU)")
-    p.add_argument("--val-every", type=int, default=None,
-                   help="joint steps between validations, each followed by the resume file "
-                        "and the best state (default: the preset's; warm-up: 4x as many)")
-    p.add_argument("--batch-size", type=int, default=None,
-                   help="objects per step and process (default: the preset's)")
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
-                   help="cpu (default) or cuda")
-    p.add_argument("--resume", action="store_true", help="continue from <out>/<method>_last.pt")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace the run of this method in --out (its checkpoint, log and "
-                        "resume file); without it or --resume an existing run is refused")
-    p.add_argument("--seed", type=int, default=0, help="weights, batches and views (default 0)")
     p.add_argument("--train-views", default=None,
                    help="input views per object in each training step: K, or LO-HI for a "
                         "random number per step (default 4, the paper's K = 4; 1-5 is the "
@@ -264,25 +260,50 @@ def main(argv=None) -> int:
                         "before the types compete: the type schedule, 0.3 "
                         "(run_config.UNIFORM_TYPES; the paper preset's default); default: the "
                         "preset's, 0 for reduced and tiny, the plain warm-up")
-    p.add_argument("--data", default="procedural",
-                   help="the objects: procedural (default, the package's 13 categories) or "
-                        "shapenet:PATH[:SYNSETS], a ShapeNetCore v1 or v2 tree, rendered once "
-                        "into the cache (mva_tutorial.data.sources)")
+    p.add_argument("--types", default=None,
+                   help="comma-separated symmetry types f_theta predicts, in order (default: the "
+                        "method's; e.g. the paper's five plus reflect_xy: docs/accuracy_gap.md)")
+    p.add_argument("--no-detach", action="store_true",
+                   help="let the task losses reach the coordinates and probabilities")
+    p.add_argument("--seed", type=int, default=0, help="weights, batches and views (default 0)")
+
+
+def _where_it_goes(p: argparse.ArgumentParser) -> None:
+    """The options of where it goes."""
+    p = p.add_argument_group("where it goes")
+    p.add_argument("--out", default="runs",
+                   help="output folder (default: runs; the shipped checkpoints were trained "
+                        "into data_small/checkpoints)")
+    p.add_argument("--resume", action="store_true", help="continue from <out>/<method>_last.pt")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run of this method in --out (its checkpoint, log and "
+                        "resume file); without it or --resume an existing run is refused")
+    p.add_argument("--val-every", type=int, default=None,
+                   help="joint steps between validations, each followed by the resume file "
+                        "and the best state (default: the preset's; warm-up: 4x as many)")
+    p.add_argument("--no-select", action="store_true",
+                   help="keep the last state of each stage (default: its best validated one, "
+                        "mva_tutorial.training.selection)")
+
+
+def _how_it_runs(p: argparse.ArgumentParser) -> None:
+    """The options of how it runs."""
+    p = p.add_argument_group("how it runs")
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
+                   help="cpu (default) or cuda")
+    p.add_argument("--batch-size", type=int, default=None,
+                   help="objects per step and process (default: the preset's)")
+    p.add_argument("--workers", type=int, default=0,
+                   help="DataLoader worker processes that read and batch the objects (default "
+                        "0: in the training process, everything in memory; N > 0: each object "
+                        "read from its file when drawn, batches pinned for a GPU)")
     p.add_argument("--precision", default="fp32", choices=list(PRECISIONS),
                    help="fp32 (default, the shipped recipe), bf16 autocast, fp16 autocast with a "
                         "gradient scaler (CUDA), or auto: bf16 where the GPU has it, else fp16; "
                         "fp32 on the CPU (mva_tutorial.training.mixed_precision)")
-    p.add_argument("--no-detach", action="store_true",
-                   help="let the task losses reach the coordinates and probabilities")
-    p.add_argument("--types", default=None,
-                   help="comma-separated symmetry types f_theta predicts, in order (default: the "
-                        "method's; e.g. the paper's five plus reflect_xy: docs/accuracy_gap.md)")
     p.add_argument("--no-fast", action="store_true",
                    help="the plain path: value checks in every forward and a fixed thread count "
                         "(default: the fast path, mva_tutorial.training.fast_path.fast_step)")
-    p.add_argument("--no-select", action="store_true",
-                   help="keep the last state of each stage (default: its best validated one, "
-                        "mva_tutorial.training.selection)")
     p.add_argument("--plan", action="store_true",
                    help="print what the run needs (parameters, memory of a sample and of a "
                         "batch, steps per epoch, measured seconds a step) and train nothing "
@@ -290,9 +311,6 @@ def main(argv=None) -> int:
     p.add_argument("--plan-steps", type=int, default=3,
                    help="steps of each stage --plan times, after one untimed (default 3)")
     p.add_argument("--dump-params", action="store_true", help=argparse.SUPPRESS)
-    add_quiet_argument(p)
-    args = p.parse_args(argv)
-    return run_command("mva-tutorial train", _main, args)
 
 
 def _main(args) -> int:
