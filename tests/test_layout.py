@@ -160,17 +160,26 @@ def test_the_layer_of_a_module():
         layer("mva_tutorial.somewhere_new")
 
 
-def test_every_import_goes_down_the_layers():
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """Every import of ``graph`` (module -> the package modules it imports) that goes up the
+    layers."""
     rank = {name: i for i, name in enumerate(LAYERS)}
-    upward = sorted(f"{name} ({layer(name)}) imports {dep} ({layer(dep)})"
-                    for name in MODULES for dep in _imports(name)[0]
-                    if rank[layer(dep)] > rank[layer(name)])
-    assert upward == []
+    return sorted(f"{name} ({layer(name)}) imports {dep} ({layer(dep)})"
+                  for name, deps in graph.items() for dep in deps
+                  if rank[layer(dep)] > rank[layer(name)])
+
+
+def test_every_import_goes_down_the_layers():
+    assert upward_imports({name: _imports(name)[0] for name in MODULES}) == []
 
 
 def test_the_layering_check_sees_an_upward_import():
-    rank = {name: i for i, name in enumerate(LAYERS)}
-    assert rank[layer("mva_tutorial.training.run_config")] > rank[layer("mva_tutorial.models.base")]
+    graph = {"mva_tutorial.models.methods": {"mva_tutorial.training.run_config",
+                                             "mva_tutorial.ops.symmetry"},
+             "mva_tutorial.data.cli": {"mva_tutorial.training.run_config"},  # the command line
+             "mva_tutorial.ops.grid": {"mva_tutorial.files"}}  # the base
+    assert upward_imports(graph) == ["mva_tutorial.models.methods (models) imports "
+                                     "mva_tutorial.training.run_config (training)"]
 
 
 def test_at_most_eight_modules_outside_the_subpackages():

@@ -44,6 +44,11 @@ size's (the paper gives no widths: DESIGN.md section 7).
 def _view_loss(model: nn.Module, out: dict, batch: dict) -> torch.Tensor:
     """L_vs: mean L1 of the rendered novel views ``(B, V, 3, H, W)`` against ``novel_rgb``."""
     views = model.render(out["volume"], batch["K"], batch["novel_cam2world"])  # (B, V, 3, H, W)
+    return _view_l1(views, batch)
+
+
+def _view_l1(views: torch.Tensor, batch: dict) -> torch.Tensor:
+    """Mean L1 of rendered views ``(B, V, 3, H, W)`` against ``batch["novel_rgb"]``."""
     return (views - batch["novel_rgb"]).abs().mean()
 
 
@@ -79,7 +84,7 @@ def joint_terms(out: dict, views: torch.Tensor, batch: dict, types: Sequence[str
     return {**_symmetry_terms(types, n_cont, out["coords"].flatten(0, 1),
                               out["probs"].flatten(0, 1), batch),
             "vol": occupancy_loss(out["occupancy_logits"], batch["occupancy"]),
-            "view": (views - batch["novel_rgb"]).abs().mean()}
+            "view": _view_l1(views, batch)}
 
 
 class TrainingLoss(nn.Module):

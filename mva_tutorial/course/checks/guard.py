@@ -56,7 +56,8 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
                    "mva_tutorial.models.methods:JointLoss.forward",
                    "mva_tutorial.models.methods:joint_terms",
                    "mva_tutorial.models.methods:_symmetry_terms",
-                   "mva_tutorial.models.methods:_view_loss"),
+                   "mva_tutorial.models.methods:_view_loss",
+                   "mva_tutorial.models.methods:_view_l1"),
 }
 """Exercise id -> what its student function may not call (``module:attribute[.attribute]``)."""
 
