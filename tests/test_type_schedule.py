@@ -105,7 +105,7 @@ def test_the_schedule_changes_nothing_for_a_single_type_or_a_baseline(tmp_path, 
 
 def test_uniform_type_steps_and_its_checks(tmp_path):
     assert uniform_type_steps(TrainConfig.from_preset("tiny", uniform_types=0.6)) == 6
-    assert uniform_type_steps(TrainConfig.from_preset("reduced")) == 0  # the plain warm-up
+    assert uniform_type_steps(TrainConfig.from_preset("reduced")) == 1500  # 0.3 of 5,000
     assert uniform_type_steps(TrainConfig.from_preset("tiny")) == 0
     assert TrainConfig.from_preset("paper").uniform_types == 0.3  # UNIFORM_TYPES
     assert uniform_type_steps(TrainConfig(pretrain_steps=7, uniform_types=0.5)) == 4

@@ -46,9 +46,9 @@ For the first ``round(uniform_types * pretrain_steps)`` warm-up steps, L_c and L
 ``P^g = 1 / G`` for every type, so all G coordinate heads learn at the same weight and none is
 given up early; then the probability head starts from zero (``P`` uniform) and the types
 compete on the objective L_c + w_s L_s as it stands (``experiments/type_schedule.py``
-measured it; 0.3 has the best validation audit of the schedules measured). The ``paper``
-preset uses it; ``reduced`` and ``tiny`` keep the plain warm-up (``uniform_types = 0``), the
-recipe of the shipped checkpoints."""
+measured it; 0.3 has the best validation audit of the schedules measured). The ``reduced``
+preset (the shipped ``ours``) and the ``paper`` preset use it; ``tiny`` keeps the plain warm-up
+(``uniform_types = 0``)."""
 
 def check_fraction(value, name: str) -> float:
     """``value`` as a float in ``[0, 1]``; ``ValueError`` naming ``name`` otherwise.
@@ -140,7 +140,8 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "reduced": Preset("reduced", dataset="small", model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
-                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items())),
+                      val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items()),
+                      uniform_types=UNIFORM_TYPES),
     "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
                    batch_size=2, val_every=10, val_objects=8, lr=1e-3),
     # the paper's scale (section 4, appendix A2; what it does not give: DESIGN.md section 7):
@@ -270,9 +271,9 @@ def uniform_type_steps(cfg: TrainConfig) -> int:
     """The warm-up steps of ``cfg`` with the type probabilities held uniform: the first
     ``round(cfg.uniform_types * cfg.pretrain_steps)``.
 
-    >>> uniform_type_steps(TrainConfig.from_preset("reduced", uniform_types=UNIFORM_TYPES))
+    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))  # UNIFORM_TYPES of 5,000
     1500
-    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))  # the preset's plain warm-up
+    >>> uniform_type_steps(TrainConfig.from_preset("reduced", uniform_types=0))  # plain warm-up
     0
     """
     return int(round(check_fraction(cfg.uniform_types, "uniform_types") * cfg.pretrain_steps))

@@ -258,8 +258,8 @@ def _what_to_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--uniform-types", type=float, default=None, metavar="F",
                    help="share of the warm-up with the type probabilities held uniform, "
                         "before the types compete: the type schedule, 0.3 "
-                        "(run_config.UNIFORM_TYPES; the paper preset's default); default: the "
-                        "preset's, 0 for reduced and tiny, the plain warm-up")
+                        "(run_config.UNIFORM_TYPES, the reduced and paper presets' default); "
+                        "default: the preset's; 0 is the plain warm-up (tiny's default)")
     p.add_argument("--types", default=None,
                    help="comma-separated symmetry types f_theta predicts, in order (default: the "
                         "method's; e.g. the paper's five plus reflect_xy: docs/accuracy_gap.md)")
