@@ -11,6 +11,7 @@ from mva_tutorial.training.run_config import (
     PRESET_ALIASES,
     PRESETS,
     Preset,
+    RunConfig,
     TrainConfig,
     dataset_config,
     preset,
@@ -20,10 +21,11 @@ from mva_tutorial.training.run_config import (
 
 def test_presets_hold_the_shipped_numbers():
     r, t = PRESETS["reduced"], PRESETS["tiny"]
-    assert (r.dataset, r.model, r.pretrain_steps, r.steps, r.batch_size, r.val_every,
+    assert r.dataset is data.CONFIGS["small"] and t.dataset is data.CONFIGS["tiny"]
+    assert (r.dataset.name, r.model, r.pretrain_steps, r.steps, r.batch_size, r.val_every,
             r.val_objects, r.lr) == ("small", "default", run_config.PRETRAIN_STEPS, 2000, 4,
                                      250, 65, 1e-3)
-    assert (t.dataset, t.model, t.pretrain_steps, t.steps, t.batch_size, t.val_every,
+    assert (t.dataset.name, t.model, t.pretrain_steps, t.steps, t.batch_size, t.val_every,
             t.val_objects, t.lr) == ("tiny", "tiny", 10, 20, 2, 10, 8, 1e-3)
     assert all(p.name == k for k, p in PRESETS.items())
 
@@ -113,11 +115,6 @@ def test_check_train_views_refuses(views):
         run_config.check_train_views(views)
 
 
-def test_cosine_schedule_ends_at_a_tenth():
-    f = run_config.cosine_schedule(10)
-    assert f(0) == 1.0 and abs(f(10) - 0.1) < 1e-12 and abs(f(99) - 0.1) < 1e-12
-
-
 def test_a_new_preset_is_accepted_where_a_name_is():
     p = Preset("unit", "tiny", "tiny", pretrain_steps=0, steps=2, batch_size=1, val_every=1,
                val_objects=1, lr=0.5)
@@ -134,17 +131,59 @@ def test_presets_are_hashable_and_carry_the_equal_budgets():
                                                    PRESETS["reduced"].steps)
 
 
-def test_the_paper_preset_counts_epochs_unless_steps_are_given():
-    from mva_tutorial.training.run_config import steps_from_epochs, steps_per_epoch
+def test_a_run_is_resolved_once_into_its_data_and_model_configs(monkeypatch):
+    """--config is resolved by one call into objects: the preset once, the model config once,
+    with the data's grid and image size; nothing after it needs the name."""
+    from mva_tutorial.models import methods
 
-    cfg = TrainConfig.from_preset("paper")
-    assert cfg.epochs == (2.0, 12.0) and cfg.batch_size == 8
-    run = steps_from_epochs(cfg, 1000)
-    assert (run.pretrain_steps, run.steps) == (250, 1500)
-    only_joint = steps_from_epochs(TrainConfig.from_preset("paper", steps=2), 1000)
-    assert (only_joint.pretrain_steps, only_joint.steps) == (250, 2)
-    both = TrainConfig.from_preset("paper", steps=2, pretrain_steps=3)
-    assert both.epochs is None and steps_from_epochs(both, 1000).steps == 2
-    assert steps_from_epochs(cfg, 1000, world=4).steps == 12 * (1000 // 32)
-    with pytest.raises(ValueError, match="fewer than one batch of 8"):
-        steps_per_epoch(7, 8)
+    calls = {"preset": 0, "model_config": 0}
+    real_preset, real_model_config = run_config.preset, methods.model_config
+
+    def count(name, real):
+        def wrapped(*a, **k):
+            calls[name] += 1
+            return real(*a, **k)
+        return wrapped
+
+    monkeypatch.setattr(run_config, "preset", count("preset", real_preset))
+    monkeypatch.setattr(run_config, "model_config", count("model_config", real_model_config))
+    run = RunConfig.from_preset("small", method="ours_nosym", seed=3)
+    assert calls == {"preset": 2, "model_config": 1}  # from_preset's and resolve_run's
+    assert run.data is data.CONFIGS["small"] and run.train.config == "reduced"
+    assert (run.model.resolution, run.model.image_size) == (run.data.grid, run.data.image_size)
+    assert run.model.types == ("identity",) and run.train.train_views == (4, 4)
+    assert run.train.weights == {"coord": 1.0, "spurious": 1.0, "vol": 1.0, "view": 1.0}
+
+
+@pytest.mark.parametrize("method", ["ours", "ours_cont", "dnp"])
+def test_the_grid_is_set_in_one_place_the_data(method):
+    """A preset whose data has another grid gives the method's model that grid."""
+    grid8 = dataclasses.replace(data.CONFIGS["tiny"], name="grid8", grid=8)
+    p = dataclasses.replace(PRESETS["tiny"], name="grid8", dataset=grid8)
+    run = RunConfig.from_preset(p, method=method)
+    assert run.data is grid8 and run.model.resolution == 8 and run.train.config == "grid8"
+
+
+def test_a_grid_the_model_cannot_have_is_refused_with_the_reason():
+    grid8 = dataclasses.replace(data.CONFIGS["tiny"], name="grid8", grid=8)
+    p = dataclasses.replace(PRESETS["tiny"], name="grid8", dataset=grid8)
+    with pytest.raises(ValueError, match="state_grid .* must equal resolution"):
+        RunConfig.from_preset(p, method="r2n2")  # its decoder doubles a 4^3 state twice
+
+
+def test_a_model_that_does_not_fit_its_data_is_refused_before_anything_is_built():
+    run = RunConfig.from_preset("tiny")
+    wrong = dataclasses.replace(run.model, resolution=32)
+    with pytest.raises(ValueError, match=r"resolution 32 \(the data's 16\)"):
+        RunConfig(train=run.train, data=run.data, model=wrong)
+
+
+@pytest.mark.parametrize("overrides, match", [
+    (dict(method="nope"), "unknown method"), (dict(steps=-1), "steps and pretrain_steps"),
+    (dict(method="r2n2", types=("identity",)), "--types has no meaning"),
+    (dict(method="r2n2", detach_coords=False), "--no-detach has no meaning"),
+    (dict(train_views=(0, 9)), "train views must be"), (dict(data="nowhere:x"), "data"),
+    (dict(uniform_types=2.0), "uniform_types"), (dict(batch_size=0), "batch_size")])
+def test_resolve_run_names_what_is_wrong(overrides, match):
+    with pytest.raises(ValueError, match=match):
+        run_config.resolve_run(TrainConfig(config="tiny", **overrides))

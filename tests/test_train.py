@@ -337,7 +337,8 @@ def test_overwrite_keeps_the_old_run_until_the_new_checkpoint(tiny_run, tmp_path
 
 
 def test_train_views_accepts_the_papers_four_and_a_range(tmp_path, capsys):
-    from mva_tutorial.training.train import check_train_views, main
+    from mva_tutorial.training.run_config import check_train_views
+    from mva_tutorial.training.train import main
 
     assert check_train_views("4") == (4, 4) and check_train_views("1-5") == (1, 5)
     assert check_train_views((2, 3)) == (2, 3)

@@ -183,7 +183,7 @@ def fit_refiner(inputs: torch.Tensor, occupancy: torch.Tensor, steps: int = 2000
     """
     from tqdm.auto import tqdm
 
-    from ..training.run_config import cosine_schedule
+    from ..training.schedules import cosine_schedule
 
     if inputs.ndim != 5 or occupancy.shape != (inputs.shape[0], *inputs.shape[2:]):
         raise ValueError(f"need inputs (N, C, R, R, R) and occupancy (N, R, R, R), got "

@@ -1,10 +1,11 @@
-"""Training: the presets and :class:`~.run_config.TrainConfig` (:mod:`.run_config`), a run's
-state (:mod:`.run_state`), one optimiser step and the type schedule (:mod:`.train_step`), the
-loop and its command line (:mod:`.train`, ``mva-tutorial train``), selection on validation
-(:mod:`.selection`, :mod:`.validation`), resume files (:mod:`.resume_state`), what a run
-recorded (:mod:`.run_records`), the speed options (:mod:`.fast_path`,
-:mod:`.mixed_precision`), the plan before a run (:mod:`.plan`) and the small live trainings
-of the notebooks (:mod:`.live_training`).
+"""Training: the presets, :class:`~.run_config.TrainConfig` and the resolved
+:class:`~.run_config.RunConfig` (:mod:`.run_config`), step counts and schedules
+(:mod:`.schedules`), a run's state (:mod:`.run_state`), one optimiser step and the type
+schedule (:mod:`.train_step`), the loop and its command line (:mod:`.train`, ``mva-tutorial
+train``), selection on validation (:mod:`.selection`, :mod:`.validation`), resume files
+(:mod:`.resume_state`), what a run recorded (:mod:`.run_records`), the speed options
+(:mod:`.fast_path`, :mod:`.mixed_precision`), the plan before a run (:mod:`.plan`) and the
+small live trainings of the notebooks (:mod:`.live_training`).
 """
 
 from ..namespace import lazy_exports
@@ -25,10 +26,12 @@ _NAMES = {  # name -> the module of this package that defines it (a function nam
     "set_rng_state": "resume_state",
     "BUDGET_STEPS": "run_config", "PRESETS": "run_config", "PRESET_ALIASES": "run_config",
     "PRETRAIN_STEPS": "run_config", "Preset": "run_config", "TrainConfig": "run_config",
-    "UNIFORM_TYPES": "run_config", "check_fraction": "run_config",
-    "check_train_views": "run_config", "cosine_schedule": "run_config",
+    "RunConfig": "run_config", "UNIFORM_TYPES": "run_config", "check_fraction": "run_config",
+    "check_model_fits_data": "run_config", "check_train_views": "run_config",
     "dataset_config": "run_config", "preset": "run_config", "preset_names": "run_config",
-    "uniform_type_steps": "run_config",
+    "resolve_run": "run_config",
+    "cosine_schedule": "schedules", "steps_from_epochs": "schedules",
+    "steps_per_epoch": "schedules", "uniform_type_steps": "schedules",
     "records_markdown": "run_records", "run_record": "run_records",
     "RunState": "run_state", "Stages": "run_state", "dist_info": "run_state",
     "endless_batches": "run_state", "first_views": "run_state", "setup_run": "run_state",

@@ -26,8 +26,9 @@ import time
 
 import torch
 
-from .run_config import TrainConfig, steps_per_epoch
+from .run_config import RunConfig, TrainConfig
 from .run_state import first_views, to_device
+from .schedules import steps_per_epoch
 
 BYTES_PER_PARAMETER = 16  # fp32 weight, gradient and Adam's two moments
 
@@ -60,9 +61,10 @@ def _batch_bytes(batch: dict) -> int:
     return sum(v.numel() * v.element_size() for v in batch.values() if isinstance(v, torch.Tensor))
 
 
-def plan_run(cfg: TrainConfig, device: str = "cpu", timed_steps: int = 3,
+def plan_run(cfg: RunConfig | TrainConfig, device: str = "cpu", timed_steps: int = 3,
              world: int = 1) -> dict:
-    """The figures of the module's list for the run ``cfg`` on ``device``, as a dict.
+    """The figures of the module's list for the run ``cfg`` (resolved or not) on ``device``, as
+    a dict.
 
     Builds the run as ``train`` would (the dataset too, if it is missing) in a temporary
     folder, counts one sample's saved tensors, then times ``timed_steps`` steps of each stage

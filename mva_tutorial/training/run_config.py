@@ -1,12 +1,15 @@
 """What a training run is: :class:`TrainConfig` (one run's settings), the named presets
-(:class:`Preset`, :data:`PRESETS`: ``reduced``, the shipped CPU recipe, and ``tiny``, a
-seconds-long smoke run) and :func:`check_train_views`. :mod:`mva_tutorial.training.train` runs them.
+(:class:`Preset`, :data:`PRESETS`: ``reduced``, the shipped CPU recipe, ``tiny``, a
+seconds-long smoke run, and ``paper``) and :class:`RunConfig`, a run resolved into its dataset
+config and model config. :mod:`mva_tutorial.training.train` runs them.
 
-One vocabulary names a run and its data on every command line: :func:`preset` resolves a
-preset name or alias (``small`` is ``reduced``), :meth:`TrainConfig.from_preset` expands a
-preset into a run and :func:`dataset_config` gives the dataset a preset or dataset name means,
-so ``--config small``, ``--config reduced`` and ``--config tiny`` name the same data in
-``train``, ``evaluate`` and ``data``.
+The config tree: a :class:`Preset` holds its :class:`~mva_tutorial.data.DatasetConfig` (the
+grid resolution and image size) and a model size; :meth:`RunConfig.from_preset` resolves a
+preset name once, at the command line, into ``RunConfig(train, data, model)``, and everything
+after it takes these objects, never the name. :func:`preset` resolves a name or alias
+(``small`` is ``reduced``) and :func:`dataset_config` gives the dataset a preset or dataset
+name means, so ``--config small``, ``--config reduced`` and ``--config tiny`` name the same
+data in ``train``, ``evaluate`` and ``data``.
 """
 
 from __future__ import annotations
@@ -19,7 +22,8 @@ from collections.abc import Mapping
 
 from ..data.config import CONFIGS as DATASET_CONFIGS
 from ..data.config import INPUT_VIEWS, NOVEL_VIEWS, DatasetConfig
-from ..models.methods import MODEL_SIZES
+from ..data.sources import parse_data
+from ..models.methods import MODEL_SIZES, loss_weights, method_spec, model_config
 from ..ops.input_checks import check_positive_int
 
 PRETRAIN_STEPS = 5000  # warm-up steps of the per-pixel networks at --config reduced
@@ -68,19 +72,23 @@ def check_fraction(value, name: str) -> float:
 class Preset:
     """A named recipe: which data, which model size, how many steps at which batch and rate.
 
-    ``dataset`` is a key of the dataset configs (``"tiny"`` or ``"small"``), ``model`` the
-    size :func:`mva_tutorial.models.methods.model_config` takes (``"default"`` or ``"tiny"``).
+    ``dataset`` is the :class:`~mva_tutorial.data.DatasetConfig` the run trains on (a name of
+    the dataset configs, ``"tiny"``, ``"small"`` or ``"paper"``, is taken as that config): its
+    ``grid`` and ``image_size`` are the run's, the model's follow them (:class:`RunConfig`).
+    ``model`` is the size :func:`mva_tutorial.models.methods.model_config` takes (``"default"``,
+    ``"tiny"`` or ``"paper"``).
 
-    >>> Preset("demo", "tiny", "tiny", 0, 5, 2, 5, 4, 1e-3).steps
-    5
-    >>> Preset("demo", "huge", "tiny", 0, 5, 2, 5, 4, 1e-3)
+    >>> p = Preset("demo", "tiny", "tiny", 0, 5, 2, 5, 4, 1e-3)
+    >>> p.steps, p.dataset.name, p.dataset.grid
+    (5, 'tiny', 16)
+    >>> Preset("demo", "huge", "tiny", 0, 5, 2, 5, 4, 1e-3)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: Preset.dataset must be one of ['paper', 'small', 'tiny'], got 'huge'
+    ValueError: Preset.dataset must be a DatasetConfig or one of [...], got 'huge'
     """
 
     name: str
-    dataset: str
+    dataset: DatasetConfig
     model: str
     pretrain_steps: int
     steps: int
@@ -101,9 +109,11 @@ class Preset:
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"Preset.name must be a non-empty str, got {self.name!r}")
-        if self.dataset not in DATASET_CONFIGS:
-            raise ValueError(f"Preset.dataset must be one of {sorted(DATASET_CONFIGS)}, got "
-                             f"{self.dataset!r}")
+        if isinstance(self.dataset, str) and self.dataset in DATASET_CONFIGS:
+            object.__setattr__(self, "dataset", DATASET_CONFIGS[self.dataset])  # frozen
+        if not isinstance(self.dataset, DatasetConfig):
+            raise ValueError(f"Preset.dataset must be a DatasetConfig or one of "
+                             f"{sorted(DATASET_CONFIGS)}, got {self.dataset!r}")
         if self.model not in MODEL_SIZES:
             raise ValueError(f"Preset.model must be one of {list(MODEL_SIZES)}, got "
                              f"{self.model!r}")
@@ -138,17 +148,17 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    "reduced": Preset("reduced", dataset="small", model="default",
+    "reduced": Preset("reduced", dataset=DATASET_CONFIGS["small"], model="default",
                       pretrain_steps=PRETRAIN_STEPS, steps=2000, batch_size=4, val_every=250,
                       val_objects=65, lr=1e-3, method_steps=tuple(BUDGET_STEPS.items()),
                       uniform_types=UNIFORM_TYPES),
-    "tiny": Preset("tiny", dataset="tiny", model="tiny", pretrain_steps=10, steps=20,
-                   batch_size=2, val_every=10, val_objects=8, lr=1e-3),
+    "tiny": Preset("tiny", dataset=DATASET_CONFIGS["tiny"], model="tiny", pretrain_steps=10,
+                   steps=20, batch_size=2, val_every=10, val_objects=8, lr=1e-3),
     # the paper's scale (section 4, appendix A2; what it does not give: DESIGN.md section 7):
     # 224 x 224, 32^3, 56 x 56 rays of 64 samples; 12 joint epochs as its baselines, 2 warm-up
     # epochs, batch 8, Adam 1e-3, the type schedule; for --data shapenet:PATH and a GPU
-    "paper": Preset("paper", dataset="paper", model="paper", pretrain_steps=1, steps=1,
-                    batch_size=8, val_every=1000, val_objects=260, lr=1e-3,
+    "paper": Preset("paper", dataset=DATASET_CONFIGS["paper"], model="paper", pretrain_steps=1,
+                    steps=1, batch_size=8, val_every=1000, val_objects=260, lr=1e-3,
                     uniform_types=UNIFORM_TYPES, epochs=(2.0, 12.0)),
 }
 PRESET_ALIASES: dict[str, str] = {"small": "reduced"}  # alias -> preset name
@@ -200,9 +210,9 @@ def dataset_config(name: str | Preset | DatasetConfig) -> DatasetConfig:
     if isinstance(name, DatasetConfig):
         return name
     if isinstance(name, Preset):
-        return DATASET_CONFIGS[name.dataset]
+        return name.dataset
     if isinstance(name, str) and (name in PRESETS or name in PRESET_ALIASES):
-        return DATASET_CONFIGS[preset(name).dataset]
+        return preset(name).dataset
     if isinstance(name, str) and name in DATASET_CONFIGS:
         return DATASET_CONFIGS[name]
     names = sorted({*preset_names(), *DATASET_CONFIGS})
@@ -267,16 +277,85 @@ class TrainConfig:
         return cls(**{**fields, **overrides})
 
 
-def uniform_type_steps(cfg: TrainConfig) -> int:
-    """The warm-up steps of ``cfg`` with the type probabilities held uniform: the first
-    ``round(cfg.uniform_types * cfg.pretrain_steps)``.
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """One run resolved into objects, the tree :func:`~mva_tutorial.training.run_state.setup_run`
+    builds from without resolving a name again.
 
-    >>> uniform_type_steps(TrainConfig.from_preset("reduced"))  # UNIFORM_TYPES of 5,000
-    1500
-    >>> uniform_type_steps(TrainConfig.from_preset("reduced", uniform_types=0))  # plain warm-up
-    0
+    - ``train``: its :class:`TrainConfig`, checked and completed (the preset's canonical name,
+      the method's loss weights, the parsed ``--data``, the checked ``train_views``);
+    - ``data``: the :class:`~mva_tutorial.data.DatasetConfig` it trains on, the one place of
+      the run's grid resolution (``data.grid``) and image size;
+    - ``model``: the method's model config (``ModelConfig``, ``DnPConfig`` or ``R2N2Config``),
+      whose ``resolution`` and ``image_size`` are the data's; a config that disagrees is
+      refused here (``ValueError``), before anything is built.
+
+    Built once: by :meth:`from_preset` at the command line, or by :func:`resolve_run` from a
+    :class:`TrainConfig`.
+
+    >>> run = RunConfig.from_preset("tiny", method="ours")
+    >>> run.data.grid, run.model.resolution, run.model.image_size, run.train.config
+    (16, 16, 32, 'tiny')
     """
-    return int(round(check_fraction(cfg.uniform_types, "uniform_types") * cfg.pretrain_steps))
+
+    train: TrainConfig
+    data: DatasetConfig
+    model: object
+
+    def __post_init__(self):
+        check_model_fits_data(self.model, self.data)
+
+    @classmethod
+    def from_preset(cls, name: str | Preset = "reduced", **overrides) -> RunConfig:
+        """The resolved run of a preset (name, alias or :class:`Preset`) with ``overrides``
+        (fields of :class:`TrainConfig`): :meth:`TrainConfig.from_preset`, then
+        :func:`resolve_run`."""
+        p = preset(name)
+        return resolve_run(TrainConfig.from_preset(p, **overrides), p)
+
+
+def resolve_run(cfg: TrainConfig, run_preset: Preset | None = None) -> RunConfig:
+    """``cfg`` checked and resolved into a :class:`RunConfig`: its preset's dataset config, and
+    the method's model config at the preset's size with the data's grid and image size and
+    ``cfg``'s ``types`` and ``detach_coords``. ``ValueError`` names what is wrong: an unknown
+    method or preset, negative steps, an option the method does not have, a malformed
+    ``--data`` or ``--train-views``. ``run_preset``: the :class:`Preset` ``cfg`` was expanded
+    from (default: the one ``cfg.config`` names).
+    """
+    spec = method_spec(cfg.method)  # ValueError for an unknown method
+    if cfg.steps < 0 or cfg.pretrain_steps < 0:
+        raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
+                         f"{cfg.pretrain_steps}")
+    check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
+    check_positive_int(cfg.workers, "workers (--workers)", minimum=0)
+    check_positive_int(cfg.batch_size, "batch_size (--batch-size)")
+    check_positive_int(cfg.val_every, "val_every (--val-every)")
+    p = preset(cfg.config) if run_preset is None else run_preset  # ValueError naming presets
+    cfg = dataclasses.replace(
+        cfg, config=p.name,  # an alias (small) logs as its preset
+        data=str(parse_data(cfg.data)),  # ValueError: a bad --data
+        weights=loss_weights(cfg.method, cfg.weights),
+        train_views=check_train_views(cfg.train_views))
+    model = model_config(cfg.method, p.model, image_size=p.dataset.image_size,
+                         resolution=p.dataset.grid, **_model_options(cfg, spec.config_fields()))
+    return RunConfig(train=cfg, data=p.dataset, model=model)
+
+
+def _model_options(cfg: TrainConfig, fields) -> dict:
+    """The model config fields ``cfg`` sets (``detach_coords``, ``types``) among the method's
+    config ``fields``; ``ValueError`` for one the method does not have."""
+    model_kw = {}
+    if "detach_coords" in fields:
+        model_kw["detach_coords"] = cfg.detach_coords
+    elif not cfg.detach_coords:
+        raise ValueError(f"--no-detach has no meaning for {cfg.method!r} (it has no "
+                         "coordinates to detach)")
+    if cfg.types is not None:
+        if "types" not in fields:
+            raise ValueError(f"--types has no meaning for {cfg.method!r} (it predicts no "
+                             "symmetry types)")
+        model_kw["types"] = tuple(cfg.types)  # the model config checks them (KNOWN_TYPES)
+    return model_kw
 
 
 def check_train_views(views) -> tuple[int, int]:
@@ -299,16 +378,6 @@ def check_train_views(views) -> tuple[int, int]:
     return int(views[0]), int(views[1])
 
 
-def cosine_schedule(steps: int):
-    """The LambdaLR factor of every stage: cosine decay from 1 to 0.1 over ``steps``.
-
-    >>> f = cosine_schedule(100)
-    >>> f(0), round(f(50), 3), round(f(100), 3)
-    (1.0, 0.55, 0.1)
-    """
-    return lambda s: 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(s, steps) / max(1, steps)))
-
-
 def check_model_fits_data(model_config, dataset_config) -> None:
     """``ValueError`` when the model's image size or grid is not the dataset's: caught before
     the first step, not at the evaluation."""
@@ -320,38 +389,3 @@ def check_model_fits_data(model_config, dataset_config) -> None:
                          f"{', '.join(wrong)}; use a preset whose model and data agree")
 
 
-def steps_per_epoch(n_train: int, batch_size: int, world: int = 1) -> int:
-    """Whole batches in one pass over ``n_train`` objects on ``world`` processes (the last,
-    incomplete batch is dropped); ``ValueError`` when not even one fits.
-
-    >>> steps_per_epoch(1000, 8), steps_per_epoch(1000, 8, world=4)
-    (125, 31)
-    """
-    per_epoch = n_train // (batch_size * world)
-    if per_epoch == 0:
-        raise ValueError(f"the training split has {n_train} objects, fewer than one batch of "
-                         f"{batch_size} on each of {world} process(es) (incomplete batches are "
-                         "dropped); lower --batch-size or use more objects")
-    return per_epoch
-
-
-def steps_from_epochs(cfg: TrainConfig, n_train: int, world: int = 1) -> TrainConfig:
-    """``cfg`` with its step counts from its ``epochs`` ``(warm-up, joint)`` and ``n_train``
-    training objects at ``cfg.batch_size`` on ``world`` processes; ``cfg`` as it is without.
-    An entry None keeps that stage's step count (``--steps`` or ``--pretrain-steps`` given).
-
-    >>> c = TrainConfig(batch_size=8, epochs=(2.0, 12.0))
-    >>> steps_from_epochs(c, 1000).pretrain_steps, steps_from_epochs(c, 1000).steps
-    (250, 1500)
-    >>> steps_from_epochs(TrainConfig(batch_size=8, steps=2, epochs=(2.0, None)), 1000).steps
-    2
-    """
-    per_epoch = steps_per_epoch(n_train, cfg.batch_size, world)
-    if cfg.epochs is None:
-        return cfg
-    warm, joint = cfg.epochs
-    if (warm is not None and warm < 0) or (joint is not None and joint <= 0):
-        raise ValueError(f"epochs must be (warm-up >= 0, joint > 0), got {cfg.epochs}")
-    return dataclasses.replace(
-        cfg, pretrain_steps=cfg.pretrain_steps if warm is None else round(warm * per_epoch),
-        steps=cfg.steps if joint is None else max(1, round(joint * per_epoch)))

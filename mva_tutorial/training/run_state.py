@@ -23,13 +23,10 @@ import torch
 import torch.distributed as dist
 
 from .. import data
-from ..data.sources import parse_data, prepare_data
+from ..data.sources import prepare_data
 from ..files import name_disk_full
 from ..models.methods import (
-    build_model,
-    loss_weights,
     method_spec,
-    model_config,
     training_loss,
     warmup_loss,
 )
@@ -42,22 +39,13 @@ from ..models.pretrained import (
     run_files,
     save_resume,
 )
-from ..ops.input_checks import check_positive_int
 from ..paths import source_commit
 from ..version import __version__
 from .fast_path import ThreadTuner
 from .mixed_precision import grad_scaler, resolve_precision
 from .resume_state import BatchStream, config_difference, rng_state, set_rng_state
-from .run_config import (
-    TrainConfig,
-    check_fraction,
-    check_model_fits_data,
-    check_train_views,
-    cosine_schedule,
-    preset,
-    steps_from_epochs,
-    uniform_type_steps,
-)
+from .run_config import RunConfig, TrainConfig, resolve_run
+from .schedules import cosine_schedule, steps_from_epochs, uniform_type_steps
 from .selection import BestState
 
 __all__ = ["RunState", "Stages", "dist_info", "endless_batches", "first_views", "setup_run",
@@ -177,23 +165,6 @@ class RunState:
                     extra)
 
 
-def _model_options(cfg: TrainConfig, spec) -> dict:
-    """The model config fields ``cfg`` sets (``detach_coords``, ``types``); ``ValueError`` for
-    one the method does not have."""
-    model_kw = {}
-    if "detach_coords" in spec.config_fields():
-        model_kw["detach_coords"] = cfg.detach_coords
-    elif not cfg.detach_coords:
-        raise ValueError(f"--no-detach has no meaning for {cfg.method!r} (it has no "
-                         "coordinates to detach)")
-    if cfg.types is not None:
-        if "types" not in spec.config_fields():
-            raise ValueError(f"--types has no meaning for {cfg.method!r} (it predicts no "
-                             "symmetry types)")
-        model_kw["types"] = tuple(cfg.types)  # ModelConfig checks them (KNOWN_TYPES)
-    return model_kw
-
-
 def _uniform_steps(cfg: TrainConfig, warm, n_warm: int) -> int:
     """The warm-up steps with P held uniform (the type schedule): none for a warm-up without
     type probabilities (DnP's) or with a single type (P = 1 throughout)."""
@@ -203,18 +174,23 @@ def _uniform_steps(cfg: TrainConfig, warm, n_warm: int) -> int:
     return min(uniform_type_steps(cfg), n_warm)
 
 
-def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
+def setup_run(run: RunConfig | TrainConfig, out: str | os.PathLike, device: str = "cpu",
               resume: bool = False, overwrite: bool = False) -> RunState:
-    """Everything before the first step of ``cfg``'s run into ``out``; returns its
+    """Everything before the first step of ``run`` into ``out``; returns its
     :class:`RunState` (``step`` 0, or the resume file's step with ``resume``).
 
-    Refuses (``ValueError``) an unknown method or preset, negative steps, options the method
-    does not have and an unavailable CUDA, and (``FileExistsError``) an ``out`` that holds a
+    ``run`` is a resolved :class:`~mva_tutorial.training.run_config.RunConfig`: the dataset is
+    opened from ``run.data`` and the model built from ``run.model``, no name is resolved here
+    (a :class:`TrainConfig` is resolved first, by
+    :func:`~mva_tutorial.training.run_config.resolve_run`, which refuses (``ValueError``) an
+    unknown method or preset, negative steps and options the method does not have). Refuses an
+    unavailable CUDA, and (``FileExistsError``) an ``out`` that holds a
     run of the method unless ``resume`` or ``overwrite`` is given
     (:func:`~mva_tutorial.models.pretrained.check_out_folder`). Logs the ``start`` (``resume``)
     event into ``<method>_log.running.jsonl``.
     """
-    cfg, run, model_kw, (lo, hi) = _checked_options(cfg)
+    run = run if isinstance(run, RunConfig) else resolve_run(run)
+    cfg, (lo, hi) = run.train, run.train.train_views
     if device == "cuda" and not torch.cuda.is_available():
         raise ValueError("--device cuda was asked for but torch.cuda.is_available() is False")
     check_out_folder(out, cfg.method, resume, overwrite)
@@ -228,13 +204,12 @@ def setup_run(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu",
     torch.manual_seed(cfg.seed + rank)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    train_set, val_set = _open_datasets(cfg, run.dataset, hi, rank, world)
+    train_set, val_set = _open_datasets(cfg, run.data, hi, rank, world)
     cfg = steps_from_epochs(cfg, len(train_set), world)  # a preset in epochs: the paper's
     gen = torch.Generator().manual_seed(cfg.seed)  # the shuffling of both stages' batches
 
     torch.manual_seed(cfg.seed)  # identical initial weights on every rank
-    model = build_model(cfg.method, run.model, **model_kw).to(dev)
-    check_model_fits_data(model.config, data.get_config(run.dataset))
+    model = method_spec(cfg.method).model_class(run.model).to(dev)
     opt, sched, warm, warm_opt, warm_sched = _optimisers(cfg, model)
     n_warm = cfg.pretrain_steps if warm is not None else 0  # 3D-R2N2 has no warm-up stage
     files = overwrite_files(out, cfg.method) if overwrite else run_files(out, cfg.method)
@@ -297,28 +272,7 @@ def _restore_streams(state: RunState, extra: dict) -> None:
     state.joint_batches.load_state_dict(extra["batches"]["joint"], not warm_next)
 
 
-def _checked_options(cfg: TrainConfig) -> tuple[TrainConfig, object, dict, tuple[int, int]]:
-    """``cfg`` checked and completed before anything is built: ``(cfg, the preset, the model
-    options, (fewest, most) input views)``."""
-    spec = method_spec(cfg.method)  # ValueError for an unknown method
-    if cfg.steps < 0 or cfg.pretrain_steps < 0:
-        raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
-                         f"{cfg.pretrain_steps}")
-    check_fraction(cfg.uniform_types, "uniform_types (--uniform-types)")
-    check_positive_int(cfg.workers, "workers (--workers)", minimum=0)
-    check_positive_int(cfg.batch_size, "batch_size (--batch-size)")
-    check_positive_int(cfg.val_every, "val_every (--val-every)")
-    cfg = dataclasses.replace(cfg, data=str(parse_data(cfg.data)))  # ValueError: a bad --data
-    cfg = dataclasses.replace(cfg, weights=loss_weights(cfg.method, cfg.weights))
-    model_kw = _model_options(cfg, spec)
-    run = preset(cfg.config)  # ValueError naming the presets
-    cfg = dataclasses.replace(cfg, config=run.name)  # an alias (small) logs as its preset
-    lo, hi = check_train_views(cfg.train_views)
-    model_config(cfg.method, run.model, **model_kw)  # --types, early
-    return cfg, run, model_kw, (lo, hi)
-
-
-def _open_datasets(cfg: TrainConfig, dataset: str, most_views: int, rank: int,
+def _open_datasets(cfg: TrainConfig, dataset: data.DatasetConfig, most_views: int, rank: int,
                    world: int) -> tuple[data.MVADataset, data.MVADataset]:
     """The training and validation sets; rank 0 builds the data once, the other ranks find
     it built after the barrier."""

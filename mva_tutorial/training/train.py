@@ -54,21 +54,13 @@ from ..ops.metrics import choose_threshold
 from ..progress import add_quiet_argument, progress_on
 from ..user_errors import run_command
 from .mixed_precision import PRECISIONS
-from .run_config import (
-    PRETRAIN_STEPS,
-    TrainConfig,
-    check_train_views,
-    preset,
-    preset_names,
-)
+from .run_config import RunConfig, TrainConfig, check_train_views, preset_names
 from .run_state import RunState, setup_run
 from .selection import joint_score, warmup_score
 from .train_step import train_step
 from .validation import validate, validate_warmup
 
-__all__ = ["PRETRAIN_STEPS", "RunState", "TrainConfig", "check_train_views",
-           "finish_run", "main", "run_steps", "setup_run", "train", "validate",
-           "validate_warmup"]
+__all__ = ["finish_run", "main", "run_steps", "train"]
 
 def _validate_step(state: RunState, warming: bool, bar) -> None:
     """The validation after ``state.step``, when one is due: the warm-up terms every
@@ -203,9 +195,11 @@ def finish_run(state: RunState, dump_params: bool = False) -> Path:
     return ckpt
 
 
-def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume: bool = False,
-          dump_params: bool = False, overwrite: bool = False) -> Path:
-    """Train ``cfg.method``; returns the path of the saved checkpoint (on every rank).
+def train(run: RunConfig | TrainConfig, out: str | os.PathLike, device: str = "cpu",
+          resume: bool = False, dump_params: bool = False, overwrite: bool = False) -> Path:
+    """Train ``run`` (a resolved :class:`~mva_tutorial.training.run_config.RunConfig`, or a
+    :class:`TrainConfig`, resolved first); returns the path of the saved checkpoint (on every
+    rank).
 
     ``out`` must not hold a run of the method already unless ``resume`` (continue from its
     ``<method>_last.pt``) or ``overwrite`` (start again; the old checkpoint and log stay until
@@ -215,7 +209,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume:
     saved. :func:`~mva_tutorial.training.run_state.setup_run`, :func:`run_steps`,
     :func:`finish_run`.
     """
-    state = setup_run(cfg, out, device, resume, overwrite)
+    state = setup_run(run, out, device, resume, overwrite)
     return finish_run(run_steps(state), dump_params)
 
 
@@ -320,17 +314,17 @@ def _main(args) -> int:
                                    ("val_every", args.val_every)) if v is not None}
     if args.train_views is not None:
         overrides["train_views"] = check_train_views(args.train_views)
-    cfg = TrainConfig.from_preset(
-        preset(args.config), method=args.method, seed=args.seed,
+    run = RunConfig.from_preset(  # the one resolution of --config: objects from here on
+        args.config, method=args.method, seed=args.seed,
         detach_coords=not args.no_detach, fast=not args.no_fast, select=not args.no_select,
         precision=args.precision, data=args.data, workers=args.workers,
         types=None if args.types is None else tuple(args.types.split(",")), **overrides)
     if args.plan:
         from .plan import format_plan, plan_run
 
-        print(format_plan(plan_run(cfg, args.device, timed_steps=args.plan_steps)))
+        print(format_plan(plan_run(run, args.device, timed_steps=args.plan_steps)))
         return 0
-    train(cfg, args.out, args.device, args.resume, args.dump_params, args.overwrite)
+    train(run, args.out, args.device, args.resume, args.dump_params, args.overwrite)
     return 0
 
 
