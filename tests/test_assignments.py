@@ -10,7 +10,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from mva_tutorial.course import assignments, checks
+from mva_tutorial.course import assignments, checks, markers
 
 ROOT = Path(__file__).resolve().parents[1]
 MASTERS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
@@ -70,15 +70,15 @@ def test_masters_mark_the_exercises_for_nbgrader():
             meta = cell.metadata.get("nbgrader", {})
             if meta.get("solution") and cell.cell_type == "markdown":  # a written question
                 assert meta["grade"] and meta["points"] > 0 and not meta["locked"]
-                assert cell.source.count(assignments.BEGIN) == 1, meta["grade_id"]
+                assert cell.source.count(markers.BEGIN) == 1, meta["grade_id"]
                 assert "**Rubric (" in cell.source and "**Model answer.**" in cell.source
                 questions[meta["grade_id"]] = (path.name, meta["points"])
         assert pairs, f"{path.name} has no exercise"
         for ex, sol, check, _ in pairs:
-            assert sol.source.count(assignments.BEGIN) == 1 == sol.source.count(assignments.END)
-            hidden = check.source.split(assignments.BEGIN_HIDDEN)
+            assert sol.source.count(markers.BEGIN) == 1 == sol.source.count(markers.END)
+            hidden = check.source.split(markers.BEGIN_HIDDEN)
             assert len(hidden) == 2 and f"check_{ex}(" in hidden[0] and "hidden=True" in \
-                hidden[1] and assignments.END_HIDDEN in hidden[1], f"{ex}: visible + hidden"
+                hidden[1] and markers.END_HIDDEN in hidden[1], f"{ex}: visible + hidden"
             points[ex] = check.metadata["nbgrader"]["points"]
             assert sol.metadata["nbgrader"] == {"solution": True, "grade": False,
                                                 "locked": False, "task": False,
@@ -112,7 +112,7 @@ def test_master_solutions_pass_and_student_stubs_fail(name, ex, sol, check, fn_n
     checks.EXERCISES[ex][1](namespace[fn_name], hidden=True)
     assert capsys.readouterr().out.startswith(f"check_{ex}: passed")
 
-    stub, regions = assignments.strip_solution(sol.source)
+    stub, regions = markers.strip_solution(sol.source)
     assert regions == 1
     namespace = {}
     exec(compile(stub, f"student {name}:{ex}", "exec"), namespace)
@@ -123,8 +123,8 @@ def test_master_solutions_pass_and_student_stubs_fail(name, ex, sol, check, fn_n
 def solution_lines(cell):
     lines, inside = [], False
     for line in cell.source.splitlines():
-        if line.strip() in (assignments.BEGIN, assignments.END):
-            inside = line.strip() == assignments.BEGIN
+        if line.strip() in (markers.BEGIN, markers.END):
+            inside = line.strip() == markers.BEGIN
         elif inside and line.strip():
             lines.append(line.strip())
     return lines
@@ -156,12 +156,12 @@ def test_student_build_strips_every_solution(tmp_path):
             if meta.get("solution") and m.cell_type == "markdown":
                 assert s.source == "YOUR ANSWER HERE" and "raises-exception" not in tags
             elif meta.get("solution"):
-                assert assignments.BEGIN not in s.source and "raise NotImplementedError()" in \
+                assert markers.BEGIN not in s.source and "raise NotImplementedError()" in \
                     s.source and "# YOUR CODE HERE" in s.source
                 assert tags == ["raises-exception"]
             elif meta.get("grade"):
                 assert tags == ["raises-exception"]
-                assert s.source == assignments.strip_hidden_tests(m.source)[0] != m.source
+                assert s.source == markers.strip_hidden_tests(m.source)[0] != m.source
             else:
                 assert "raises-exception" not in tags and s.source == m.source
 

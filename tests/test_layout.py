@@ -1,6 +1,6 @@
 """The house rules of the package's layout (docs/DESIGN.md section 4, docs/package.md), read
 from its source: one folder a concern, the layers imported only downwards, no import circle,
-no module importing a private name of another, none over 400 lines."""
+no module importing a private name of another, none over 400 lines, no function over 60."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "mva_tutorial"
 MAX_TOP_LEVEL = 8  # modules directly in mva_tutorial/, outside the subpackages
 MAX_LINES = 400  # the house style's small modules
+MAX_FUNCTION_LINES = 60  # a function reads on one screen, docstring included
 
 # The layers, lowest first: a module imports only from its own layer and the ones below it.
 LAYERS = ("base", "ops", "data", "models", "viz", "training", "evaluation", "course", "publish",
@@ -137,6 +138,25 @@ def test_no_module_imports_a_private_name_of_another():
 def test_no_module_over_400_lines():
     sizes = {name: len(p.read_text(encoding="utf-8").splitlines()) for name, p in MODULES.items()}
     assert {n: s for n, s in sizes.items() if s > MAX_LINES} == {}
+
+
+def long_functions(source: str, limit: int = MAX_FUNCTION_LINES) -> dict[str, int]:
+    """``{name: lines}`` of the functions and methods of ``source`` over ``limit`` lines (from
+    the ``def`` to the last line, docstring included; nested functions counted in theirs)."""
+    return {n.name: n.end_lineno - n.lineno + 1 for n in ast.walk(ast.parse(source))
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and n.end_lineno - n.lineno + 1 > limit}
+
+
+def test_the_length_check_sees_a_long_function():
+    body = "".join(f"    x{i} = {i}\n" for i in range(60))
+    assert long_functions(f"def short():\n    return 1\n\ndef long():\n{body}") == {"long": 61}
+
+
+def test_no_function_over_60_lines():
+    found = {f"{name}.{fn}": n for name, p in MODULES.items()
+             for fn, n in long_functions(p.read_text(encoding="utf-8")).items()}
+    assert found == {}, f"split these functions (each at most {MAX_FUNCTION_LINES} lines)"
 
 
 def layer(name: str) -> str:

@@ -1,6 +1,7 @@
-"""The packages' namespaces (mva_tutorial.namespace): every name a package lists is the object
+"""The packages' namespaces (mva_tutorial.namespace): every name of a package is the object
 its module defines, every public name a module lists in ``__all__`` is in its package's
-namespace, and importing a package imports none of its heavy modules."""
+namespace, a name listed by two modules is refused, and importing a package imports none of
+its heavy modules."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from mva_tutorial.namespace import lazy_exports
+from mva_tutorial.namespace import lazy_exports, module_exports, public_names
 
 PACKAGES = ("ops", "data", "models", "viz", "training", "evaluation", "course")
 ROOT = Path(__file__).resolve().parents[1] / "mva_tutorial"
@@ -41,7 +42,9 @@ def _defined_all(path: Path) -> list[str]:
 @pytest.mark.parametrize("package", PACKAGES)
 def test_every_listed_name_is_its_modules_own(package):
     pkg = importlib.import_module(f"mva_tutorial.{package}")
-    for name, module in pkg._NAMES.items():
+    names = module_exports(pkg.__path__[0], pkg._MODULES)
+    assert names, package
+    for name, module in names.items():
         mod = importlib.import_module(f"mva_tutorial.{package}.{module}")
         assert getattr(pkg, name) is getattr(mod, name), (package, name)
 
@@ -66,9 +69,20 @@ def test_an_unknown_name_is_an_attribute_error():
 
     with pytest.raises(AttributeError, match="'mva_tutorial.ops' has no attribute 'nope'"):
         ops.nope  # noqa: B018
-    getattr_, dir_ = lazy_exports("mva_tutorial.ops", {"x": "grid"})
+    getattr_, dir_ = lazy_exports("mva_tutorial.ops", ("grid",))
     with pytest.raises(AttributeError):
-        getattr_("x")  # grid defines no x
+        getattr_("lift")  # not a name of grid
+    assert "sample_volume" in dir_()
+
+
+def test_a_name_in_two_modules_lists_is_refused(tmp_path):
+    (tmp_path / "a.py").write_text('__all__ = ["f", "main"]\n')
+    (tmp_path / "b.py").write_text('__all__ = ["f"]\n')
+    (tmp_path / "c.py").write_text('__all__ = ["c", "g"]\n')  # its own name: the module
+    assert module_exports(tmp_path, ("a", "c")) == {"f": "a", "g": "c"}
+    with pytest.raises(ValueError, match="'f' is in the __all__ of both 'a' and 'b'"):
+        module_exports(tmp_path, ("a", "b"))
+    assert public_names("x = 1") == []
 
 
 def test_importing_the_ops_namespace_loads_no_heavy_module():

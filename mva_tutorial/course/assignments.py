@@ -43,20 +43,14 @@ from ..files import atomic_write_text
 from ..progress import add_quiet_argument
 from .markers import (
     BEGIN,
-    BEGIN_HIDDEN,
-    CODE_STUB,
     END,
-    END_HIDDEN,
-    MARKDOWN_STUB,
     MASTER_DIR,
     nbgrader_meta,
     strip_hidden_tests,
     strip_solution,
 )
 
-__all__ = ["BEGIN", "BEGIN_HIDDEN", "CODE_STUB", "END", "END_HIDDEN", "MARKDOWN_STUB",
-           "MASTER_DIR", "TAG", "StudentNotebook", "build", "main", "make_student_notebook",
-           "strip_hidden_tests", "strip_solution"]
+__all__ = ["build", "main", "make_student_notebook", "StudentNotebook", "TAG"]
 
 TAG = "raises-exception"
 

@@ -20,6 +20,9 @@ from ..ops.metrics import THRESHOLDS, best_threshold, iou
 from ..ops.splat import lift
 from ..ops.symmetry import TYPES
 
+__all__ = ["joint_objective", "JOINT_TERMS", "occupancy_iou", "occupancy_probs",
+           "train_whole_model"]
+
 JOINT_TERMS = ("coord", "spurious", "vol", "view")
 """The four terms of the joint objective, in the order of the paper."""
 

@@ -45,6 +45,10 @@ from .grading_sandbox import isolation as isolation_mode
 from .grading_sandbox import stage_package
 from .markers import MARKDOWN_STUB, MASTER_DIR, nbgrader_meta, strip_solution
 
+__all__ = ["check_out", "COLUMNS", "course_items", "escape_cell", "find_cell", "grade",
+           "grade_student", "Item", "MAX_NOTEBOOK_BYTES", "read_submission", "run_exercise",
+           "totals", "write_rows"]
+
 COLUMNS = ("student", "grade_id", "points", "max_points", "message")
 MAX_NOTEBOOK_BYTES = 20 * 2**20  # a submitted notebook larger than this is refused
 

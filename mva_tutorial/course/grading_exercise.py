@@ -31,6 +31,9 @@ from . import grading_sandbox as sandbox
 from . import grading_wire as wire
 from .markers import BEGIN_HIDDEN, END_HIDDEN, strip_hidden_tests
 
+__all__ = ["CHILD_START_S", "copied_reference", "ExerciseFailed", "free_names", "grade_exercise",
+           "Outcome", "StudentError", "StudentFunction"]
+
 CHILD_START_S = 30.0  # seconds the child may take to start, on top of the exercise's time
 
 
@@ -260,20 +263,26 @@ def grade_exercise(cells: list[str], check: str, exercise: str, timeout: float,
             ns[name] = StudentFunction(name, child, deadline) if what == "function" else \
                 wire.decode_result({"__kind__": "other", "type": str(what),
                                     "repr": f"<a {what}>"}, [])
-        visible, hidden = strip_hidden_tests(check)[0], _hidden_part(check)
-        part = False
-        try:
-            message = _run_check(visible, ns)
-            if hidden.strip():
-                part = True
-                _run_check(hidden, ns)
-        except ExerciseFailed as exc:
-            text = str(exc)
-            if text == "time limit exceeded":
-                text = f"time limit of {timeout:g} s exceeded"
-            return Outcome(False, text, warnings)
-        except Exception as exc:  # noqa: BLE001  (the checker's failures and the student's)
-            return Outcome(False, _failure(exc, part), warnings)
-        return Outcome(True, message, warnings)
+        return _run_master_check(check, ns, timeout, warnings)
     finally:
         sandbox.stop_child(child)
+
+
+def _run_master_check(check: str, ns: dict, timeout: float, warnings: tuple) -> Outcome:
+    """The master ``check`` cell, its visible part and then its hidden tests, on the
+    student's names ``ns`` (proxies into the child): the exercise's :class:`Outcome`."""
+    visible, hidden = strip_hidden_tests(check)[0], _hidden_part(check)
+    part = False
+    try:
+        message = _run_check(visible, ns)
+        if hidden.strip():
+            part = True
+            _run_check(hidden, ns)
+    except ExerciseFailed as exc:
+        text = str(exc)
+        if text == "time limit exceeded":
+            text = f"time limit of {timeout:g} s exceeded"
+        return Outcome(False, text, warnings)
+    except Exception as exc:  # noqa: BLE001  (the checker's failures and the student's)
+        return Outcome(False, _failure(exc, part), warnings)
+    return Outcome(True, message, warnings)

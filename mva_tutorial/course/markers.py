@@ -20,6 +20,9 @@ from collections.abc import Sequence
 
 from ..paths import notebook_dir
 
+__all__ = ["CODE_STUB", "MARKDOWN_STUB", "MASTER_DIR", "nbgrader_meta", "strip_hidden_tests",
+           "strip_regions", "strip_solution"]
+
 BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
 BEGIN_HIDDEN, END_HIDDEN = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
 CODE_STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")

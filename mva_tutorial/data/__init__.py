@@ -59,15 +59,7 @@ __all__ = ["DatasetConfig", "CONFIGS", "INPUT_VIEWS", "NOVEL_VIEWS", "get_config
            "SHAPENET_SYNSETS", "SHAPENET_TO_CANONICAL", "find_shapenet_models",
            "load_shapenet_mesh", "build_shapenet"]
 
-_NAMES = {  # name -> the module of this package that defines it
-    "JOURNAL": "manifest", "LOCK": "manifest", "append_journal": "manifest",
-    "build_lock": "manifest", "clear_journal": "manifest", "read_journal": "manifest",
-    "remove_stale_temps": "manifest",
-    "AMBIENT": "render", "GREY": "render", "LIGHT_INTENSITY": "render", "PACKAGES": "render",
-    "as_model_views": "render", "backend_name": "render", "close_renderers": "render",
-    "render_nocs_colour_pass": "render", "render_views": "render",
-    "DataSource": "sources", "PROCEDURAL": "sources", "parse_data": "sources",
-    "prepare_data": "sources", "shapenet_layout": "sources",
-}
+# the modules whose public names (their __all__) this package's namespace holds
+_MODULES = ("manifest", "render", "sources")
 
-__getattr__, __dir__ = lazy_exports(__name__, _NAMES)
+__getattr__, __dir__ = lazy_exports(__name__, _MODULES)

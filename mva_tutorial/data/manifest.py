@@ -31,6 +31,9 @@ import numpy as np
 from ..files import atomic_write_text
 from .config import DatasetConfig, get_config
 
+__all__ = ["append_journal", "build_lock", "clear_journal", "JOURNAL", "LOCK", "read_journal",
+           "remove_stale_temps"]
+
 SPLITS = ("train", "val", "test")
 
 

@@ -42,6 +42,9 @@ import trimesh
 from ..ops import camera
 from ..ops.input_checks import check_resolution, check_shape
 
+__all__ = ["AMBIENT", "as_model_views", "backend_name", "close_renderers", "GREY",
+           "LIGHT_INTENSITY", "PACKAGES", "render_nocs_colour_pass", "render_views"]
+
 AMBIENT = 0.55  # ambient light intensity
 LIGHT_INTENSITY = 1.6  # directional light attached to the camera
 GREY = (0.6, 0.6, 0.6)  # colour of meshes without colours

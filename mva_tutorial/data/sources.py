@@ -30,6 +30,8 @@ from .config import DatasetConfig, get_config
 from .manifest import SPLITS
 from .procedural import ensure_dataset
 
+__all__ = ["DataSource", "parse_data", "prepare_data", "PROCEDURAL", "shapenet_layout"]
+
 PROCEDURAL = "procedural"
 
 

@@ -22,6 +22,9 @@ from ..ops.symmetry import (
 )
 from .type_report import encode_types
 
+__all__ = ["axis_errors", "plot_single_view_lifts", "plot_sym_pred", "plot_type_maps",
+           "predict_types", "single_view_lift", "type_costs", "type_shares"]
+
 
 @torch.no_grad()
 def predict_types(model, rgb: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -42,6 +42,9 @@ from ..ops.symmetry import closure_size
 from ..progress import progress_on
 from ..training.live_training import Refiner, ground_truth_volumes
 
+__all__ = ["closure_ground_truth_volumes", "fit_refiner", "model_volumes",
+           "noisy_ground_truth_volumes", "threshold_ious", "THRESHOLDS"]
+
 THRESHOLDS = (0.3, 0.35, 0.4, 0.5)
 
 
@@ -219,6 +222,22 @@ def _liftings(model_name: str) -> list[tuple[str, dict]]:
     return rows
 
 
+def _row_volumes(how: dict, model, train_items: list, val_items: list,
+                 views: int) -> tuple[dict, dict, str]:
+    """``(train volumes, validation volumes, the coordinate error's cell)`` of one row of
+    :func:`_liftings`: a ground-truth closure, noisy ground truth or the model's lifting."""
+    if "closure" in how:
+        return (closure_ground_truth_volumes(train_items, how["closure"], views),
+                closure_ground_truth_volumes(val_items, how["closure"], views),
+                "0 (symmetrised)")
+    if "noise" in how:
+        va = noisy_ground_truth_volumes(val_items, how["noise"], views, seed=1)
+        return (noisy_ground_truth_volumes(train_items, how["noise"], views, seed=0), va,
+                f"{va['coord_error']:.3f}")
+    return (model_volumes(model, train_items, views, how["model"]),
+            model_volumes(model, val_items, views, how["model"]), "learned")
+
+
 def main(argv=None) -> int:
     from .. import data
     from ..models.pretrained import load_checkpoint, load_pretrained
@@ -255,18 +274,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|")
     for label, how in rows:
         t0 = time.time()
-        if "closure" in how:
-            tr = closure_ground_truth_volumes(train_items, how["closure"], args.views)
-            va = closure_ground_truth_volumes(val_items, how["closure"], args.views)
-            err = "0 (symmetrised)"
-        elif "noise" in how:
-            tr = noisy_ground_truth_volumes(train_items, how["noise"], args.views, seed=0)
-            va = noisy_ground_truth_volumes(val_items, how["noise"], args.views, seed=1)
-            err = f"{va['coord_error']:.3f}"
-        else:
-            tr = model_volumes(model, train_items, args.views, how["model"])
-            va = model_volumes(model, val_items, args.views, how["model"])
-            err = "learned"
+        tr, va, err = _row_volumes(how, model, train_items, val_items, args.views)
         _, hist = fit_refiner(tr["inputs"], tr["occupancy"], args.steps,
                               val=(va["inputs"], va["occupancy"]), widths=widths,
                               channels=model.config.volume_channels)

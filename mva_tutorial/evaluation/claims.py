@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from ..data.shapes import CATEGORIES
 from .paper_numbers import PAPER_IOU, PAPER_L1, PAPER_NAMES
 
+__all__ = ["BASELINES", "Claim", "claims_markdown", "paper_claims", "SINGLED_OUT", "STATED"]
+
 Row = tuple[str, int, str, float]
 BASELINES = ("dnp", "r2n2")
 STATED = "stated in section 4 (view-count figure)"

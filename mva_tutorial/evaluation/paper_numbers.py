@@ -25,6 +25,9 @@ import io
 
 from ..data.shapes import CATEGORIES
 
+__all__ = ["METHODS", "NOTE", "PAPER_IOU", "PAPER_L1", "PAPER_NAMES", "paper_ranking",
+           "PAPER_SOURCE", "PAPER_TABLES"]
+
 PAPER_SOURCE = "https://arxiv.org/abs/2007.10300"
 
 NOTE = ("paper numbers: Tables 1 and 2 of the paper, on ShapeNet with 224 x 224 images and "

@@ -26,6 +26,10 @@ import torch
 from ..ops.input_checks import check_shape
 from ..ops.symmetry import closure, min_closure_distance
 
+__all__ = ["closest_coordinate_matches", "closure_distance", "closure_distance_reference",
+           "input_saliency", "plot_coordinate_matches", "plot_saliency", "predicted_coordinates",
+           "region_gradient", "region_mask", "top_pixels"]
+
 
 @contextlib.contextmanager
 def _eval_mode(model):

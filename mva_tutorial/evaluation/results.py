@@ -17,7 +17,7 @@ from . import tables as T
 from .ablation import ablation_markdown, symmetry_ablation
 from .paper_numbers import NOTE, PAPER_IOU, PAPER_L1
 
-__all__ = ["METRIC_FILES", "THRESHOLD_NOTE", "EvaluationResults", "write_results"]
+__all__ = ["EvaluationResults", "METRIC_FILES", "THRESHOLD_NOTE", "write_results"]
 
 # metric -> (file, digits of its CSV)
 METRIC_FILES = {"iou": ("iou.csv", 4), "l1x100": ("l1.csv", 3), "psnr": ("psnr.csv", 3),

@@ -20,7 +20,7 @@ from ..ops.frustum import reuse_frustum
 from ..ops.metrics import batches, iou
 from ..progress import progress_on
 
-__all__ = ["DEFAULT_VIEWS", "batch_metrics", "check_compatible", "evaluate_methods",
+__all__ = ["batch_metrics", "check_compatible", "DEFAULT_VIEWS", "evaluate_methods",
            "evaluate_model", "format_means"]
 
 DEFAULT_VIEWS = tuple(range(1, len(INPUT_VIEWS) + 1))  # 1 to 5: every input view count

@@ -23,6 +23,10 @@ from ..data.shapes import CATEGORIES
 from ..files import atomic_write, atomic_write_text
 from .paper_numbers import PAPER_NAMES
 
+__all__ = ["category_means", "COLUMNS", "lookup", "markdown_table", "mean_by_views",
+           "METRIC_HEADERS", "metric_rows", "order_table", "plot_view_curves", "read_rows",
+           "report_markdown", "save_figure", "views_table", "write_order", "write_rows"]
+
 Row = tuple[str, int, str, float]
 COLUMNS = tuple(CATEGORIES) + ("mean",)
 METRIC_HEADERS = {"iou": "iou", "l1x100": "l1x100", "psnr": "psnr", "ssim": "ssim"}

@@ -40,6 +40,10 @@ from ..ops.input_checks import check_shape
 from ..ops.symmetry import coord_loss, spurious_loss
 from ..user_errors import run_command
 
+__all__ = ["checkpoint_spurious_weight", "committed_costs", "cont_share_by_radius", "encode_types",
+           "format_report", "plot_share_history", "plot_type_rows", "report_checkpoint",
+           "share_history", "TypeReport"]
+
 
 @torch.no_grad()
 def encode_types(model, rgb: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:

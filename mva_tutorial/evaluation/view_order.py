@@ -14,6 +14,8 @@ import torch
 
 from ..ops.metrics import batches, iou
 
+__all__ = ["order_sensitivity", "view_orders"]
+
 
 def view_orders(n_views: int, n_orders: int, seed: int = 0) -> list[list[int]]:
     """``n_orders`` distinct random orders of ``range(n_views)``, none the original one

@@ -35,6 +35,9 @@ from ..ops.input_checks import (
 from .renderer import VolumeRenderer
 from .unet2d import check_widths
 
+__all__ = ["check_image_size", "check_some_foreground", "check_view_intrinsics", "check_views",
+           "ConfigIO", "RENDER_FIELDS", "VolumeModel"]
+
 RENDER_FIELDS = ("volume_channels", "image_size", "ray_grid", "depth_samples", "near", "far",
                  "score_width", "decoder_width", "occlusion")
 """Config fields of the shared :class:`VolumeRenderer` (same names in every method's config)."""

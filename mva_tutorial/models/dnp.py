@@ -47,6 +47,9 @@ from .heads import OccupancyHead
 from .unet2d import UNet2D, group_norm_groups
 from .unet3d import UNet3D
 
+__all__ = ["BasicBlock", "cam2world_from_pose", "depth_loss", "DepthPoseModel", "DepthUNet",
+           "DnPConfig", "pose_loss", "pose_vector", "PoseNet"]
+
 
 @dataclass
 class DnPConfig(ConfigIO):

@@ -26,6 +26,11 @@ from . import ModelConfig, MultiViewAggregator, occupancy_loss
 from .dnp import DepthPoseModel, DnPConfig, depth_loss, pose_loss
 from .r2n2 import R2N2Config, R2N2Model
 
+__all__ = ["build_model", "CoordWarmup", "DepthPoseWarmup", "DnPLoss", "foreground_shares",
+           "joint_terms", "JointLoss", "loss_weights", "method_spec", "METHODS", "MethodSpec",
+           "model_config", "MODEL_SIZES", "PAPER_SCALE", "R2N2Loss", "training_loss",
+           "TrainingLoss", "warmup_loss"]
+
 MODEL_SIZES = ("default", "tiny", "paper")  # the sizes model_config takes
 
 PAPER_SCALE = {"image_size": DATASET_CONFIGS["paper"].image_size,

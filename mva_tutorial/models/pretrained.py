@@ -29,6 +29,12 @@ from ..files import atomic_write
 from ..paths import checkpoint_dir
 from ..version import __version__
 
+__all__ = ["atomic_torch_save", "check_device", "check_out_folder", "check_state_shapes",
+           "checkpoint_digest", "CHECKPOINT_FORMAT", "DIGEST_KEY", "load_checkpoint",
+           "load_pretrained", "load_resume", "overwrite_files", "read_checkpoint", "resume_extra",
+           "RESUME_REQUIRED", "resume_seconds", "run_files", "save_checkpoint", "save_resume",
+           "state_digest", "train_command"]
+
 CHECKPOINT_FORMAT = 2
 DIGEST_KEY = "sha256"
 RESUME_REQUIRED = ("optimizer", "scheduler")  # the warm-up stage's states are optional

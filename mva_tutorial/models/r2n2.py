@@ -34,6 +34,8 @@ from ..ops.input_checks import as_float_mask, check_shape
 from .base import ConfigIO, VolumeModel, check_views
 from .unet2d import group_norm_groups
 
+__all__ = ["ConvGRU3d", "gru_reference", "R2N2Config", "R2N2Model", "ViewEncoder"]
+
 
 @dataclass
 class R2N2Config(ConfigIO):

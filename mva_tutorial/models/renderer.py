@@ -38,6 +38,9 @@ from ..ops.grid import to_grid_sample_coords
 from ..ops.input_checks import check_finite, check_floating, check_positive_int, check_shape
 from .unet2d import group_norm_groups
 
+__all__ = ["composite", "DepthScoreNet", "ImageDecoder", "OCCLUSION", "ray_context_dilations",
+           "ray_depths", "ray_points", "sample_frustum"]
+
 
 def ray_depths(near: float, far: float, n: int, dtype=torch.float32, device=None) -> torch.Tensor:
     """The ``n`` evenly spaced sample depths ``(n,)`` from ``near`` to ``far``, both included."""
@@ -219,6 +222,38 @@ class VolumeRenderer(nn.Module):
                                        depth_samples=depth_samples)
         self.decoder = ImageDecoder(channels, image_size, decoder_width)
 
+    def _checked_inputs(self, volume: torch.Tensor, K, cam2world) -> tuple:
+        """The entry checks of :meth:`forward`: ``(volume, K (B, V, 3, 3), cam2world
+        (B, V, 4, 4), cameras, sizes)``, the volume in the weights' dtype, the cameras on its
+        device, ``cameras`` the pair as given (the key of the corner cache) and the named
+        sizes; ``ValueError`` or ``TypeError`` saying what is wrong."""
+        sizes = check_shape(volume, "volume", ("B", self.channels, "R", "R", "R"))
+        check_floating(volume, "volume")
+        check_finite(volume, "volume")
+        weight = next(self.parameters())
+        if torch.is_autocast_enabled(volume.device.type) and volume.is_floating_point():
+            volume = volume.to(weight.dtype)  # sample points and cameras stay float32
+        if volume.dtype != weight.dtype or volume.device != weight.device:
+            raise TypeError(f"volume is {volume.dtype} on {volume.device} but the renderer's "
+                            f"weights are {weight.dtype} on {weight.device}; convert the volume")
+        # cameras as numpy arrays (camera.intrinsics() returns one) or on another device are
+        # converted to the volume's device; their dtype follows the volume's below
+        K = torch.as_tensor(K, device=volume.device)
+        cam2world = torch.as_tensor(cam2world, device=volume.device)
+        cameras = (K, cam2world)  # as given: the key of frustum.reuse_frustum's corner cache
+        if cam2world.dim() == 3:  # one view per object
+            cam2world = cam2world[:, None]
+        check_shape(cam2world, "cam2world", ("B", "V", 4, 4), sizes)
+        if K.dim() == 3:
+            check_shape(K, "K", ("B", 3, 3), sizes)
+            K = K[:, None].expand(-1, sizes["V"], -1, -1)
+        check_shape(K, "K", ("B", "V", 3, 3), sizes)
+        if sizes["V"] == 0:
+            raise ValueError("cam2world has zero cameras (V = 0); pass at least one camera")
+        check_finite(K, "K")
+        check_finite(cam2world, "cam2world")
+        return volume, K, cam2world, cameras, sizes
+
     def forward(self, volume: torch.Tensor, K: torch.Tensor,
                 cam2world: torch.Tensor) -> dict[str, torch.Tensor]:
         """Render ``volume (B, C, R, R, R)`` from V cameras per object.
@@ -235,32 +270,8 @@ class VolumeRenderer(nn.Module):
             ``rgb`` ``(B, V, 3, H, W)`` in ``[0, 1]``; ``depth`` ``(B, V, 1, Hc, Wc)`` the
             expected depth (along -z); ``weights`` ``(B, V, D, Hc, Wc)`` the softmax over D.
         """
-        sizes = check_shape(volume, "volume", ("B", self.channels, "R", "R", "R"))
-        check_floating(volume, "volume")
-        check_finite(volume, "volume")
-        weight = next(self.parameters())
-        if torch.is_autocast_enabled(volume.device.type) and volume.is_floating_point():
-            volume = volume.to(weight.dtype)  # sample points and cameras stay float32
-        if volume.dtype != weight.dtype or volume.device != weight.device:
-            raise TypeError(f"volume is {volume.dtype} on {volume.device} but the renderer's "
-                            f"weights are {weight.dtype} on {weight.device}; convert the volume")
-        # cameras as numpy arrays (camera.intrinsics() returns one) or on another device are
-        # converted to the volume's device; their dtype follows the volume's below
-        K = torch.as_tensor(K, device=volume.device)
-        cam2world = torch.as_tensor(cam2world, device=volume.device)
-        cameras = (K, cam2world)  # as given: the key of frustum.reuse_frustum's corner cache
-        single = cam2world.dim() == 3
-        if single:
-            cam2world = cam2world[:, None]
-        check_shape(cam2world, "cam2world", ("B", "V", 4, 4), sizes)
-        if K.dim() == 3:
-            check_shape(K, "K", ("B", 3, 3), sizes)
-            K = K[:, None].expand(-1, sizes["V"], -1, -1)
-        check_shape(K, "K", ("B", "V", 3, 3), sizes)
-        if sizes["V"] == 0:
-            raise ValueError("cam2world has zero cameras (V = 0); pass at least one camera")
-        check_finite(K, "K")
-        check_finite(cam2world, "cam2world")
+        volume, K, cam2world, cameras, sizes = self._checked_inputs(volume, K, cam2world)
+        single = cameras[1].dim() == 3
         b, n_views = sizes["B"], sizes["V"]
         n, g, d_n = b * n_views, self.ray_grid, self.depth_samples
         dtype = volume.dtype

@@ -29,6 +29,8 @@ from ..ops.input_checks import (
     check_shape,
 )
 
+__all__ = ["check_widths", "ConvBlock2d", "group_norm_groups"]
+
 
 def group_norm_groups(channels: int) -> int:
     """The number of GroupNorm groups for ``channels``: the most of 8, 4, 2 that divides it

@@ -21,6 +21,8 @@ from torch import nn
 from ..ops.input_checks import check_finite, check_floating, check_shape
 from .unet2d import check_widths, group_norm_groups
 
+__all__ = ["ConvBlock3d"]
+
 
 class ConvBlock3d(nn.Sequential):
     """``n_convs`` x (``3x3x3 conv -> GroupNorm -> ReLU``): ``(B, Cin, ...) -> (B, Cout, ...)``."""

@@ -14,6 +14,8 @@ import numpy as np
 
 from ..files import atomic_write
 
+__all__ = ["read_binvox", "write_binvox"]
+
 
 def read_binvox(path) -> tuple[np.ndarray, np.ndarray, float]:
     """Read a ``.binvox`` file -> ``(occ (D, D, D) bool [x, y, z], translate (3,), scale)``.

@@ -29,6 +29,12 @@ import torch
 
 from .input_checks import check_positive_int, check_resolution, check_shape
 
+__all__ = ["cam2world_from_params", "camera_params_from_cam2world", "camera_rays",
+           "check_cam2world", "check_intrinsics", "DISTANCE", "ELEVATION_RANGE_DEG", "FOV_DEG",
+           "intrinsics", "look_at", "OFFSET_RANGE", "pixel_grid", "project",
+           "sample_camera_params", "sample_cameras", "scale_intrinsics", "unproject",
+           "unproject_depth", "unproject_depth_torch"]
+
 ELEVATION_RANGE_DEG = (-20.0, 40.0)
 OFFSET_RANGE = 0.1
 DISTANCE = 2.0

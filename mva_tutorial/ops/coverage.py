@@ -40,7 +40,7 @@ from .input_checks import check_finite, check_floating, check_positive_int, chec
 from .splat import aggregate, lift
 from .symmetry import KNOWN_TYPES
 
-__all__ = ["EVIDENCE_EPS", "aggregate_ground_truth", "coverage_curve", "evidence_outside",
+__all__ = ["aggregate_ground_truth", "coverage_curve", "EVIDENCE_EPS", "evidence_outside",
            "ground_truth_lift", "surface_cells", "surface_coverage"]
 
 EVIDENCE_EPS = 0.05

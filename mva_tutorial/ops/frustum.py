@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import torch
 
-__all__ = ["FrustumCorners", "cached_corners", "frustum_corners", "gather_frustum",
+__all__ = ["cached_corners", "frustum_corners", "FrustumCorners", "gather_frustum",
            "reuse_frustum", "sample_frustum_fast"]
 
 

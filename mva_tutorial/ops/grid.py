@@ -17,6 +17,9 @@ import torch.nn.functional as F
 
 from .input_checks import check_finite, check_floating, check_shape
 
+__all__ = ["cell_centers_1d", "cell_centers_torch", "sample_distance_field", "sample_volume",
+           "to_grid_sample_coords"]
+
 
 def to_grid_sample_coords(points: torch.Tensor) -> torch.Tensor:
     """Centred canonical points ``(..., 3)`` (x, y, z) -> grid_sample coordinates 2 (z, y, x).

@@ -14,6 +14,10 @@ from collections.abc import Sequence
 
 import torch
 
+__all__ = ["as_float_mask", "check_finite", "check_floating", "check_mask", "check_nonempty",
+           "check_positive_int", "check_range", "check_resolution", "check_shape",
+           "trusted_inputs", "value_checks_on"]
+
 Dim = int | str | None
 
 

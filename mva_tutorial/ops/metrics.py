@@ -20,8 +20,8 @@ import torch
 
 from .input_checks import check_shape
 
-__all__ = ["THRESHOLDS", "batches", "best_threshold", "choose_threshold", "iou", "occupancy_probs",
-           "per_category", "subset_indices"]
+__all__ = ["batches", "best_threshold", "choose_threshold", "iou", "occupancy_probs",
+           "per_category", "subset_indices", "THRESHOLDS"]
 
 THRESHOLDS = tuple(np.round(np.arange(0.05, 0.96, 0.05), 2).tolist())
 

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 
 import torch
 
-from .grid import cell_centers_1d, sample_volume, to_grid_sample_coords
+from .grid import cell_centers_1d, sample_volume
 from .input_checks import (
     as_float_mask,
     check_finite,
@@ -43,11 +43,11 @@ from .input_checks import (
     value_checks_on,
 )
 from .pixels import foreground_index, gather_pixels
-from .splat_kernels import single_thread, splat_rows, uses_wide_buffer
+from .splat_kernels import single_thread, splat_rows
 from .symmetry import TYPES, check_types, closure, closure_size
 
-__all__ = ["EPS", "aggregate", "cell_weights", "hat_weight", "lift", "sample_volume",
-           "splat_points", "splat_points_reference", "to_grid_sample_coords", "uses_wide_buffer"]
+__all__ = ["aggregate", "cell_weights", "EPS", "hat_weight", "lift", "splat_points",
+           "splat_points_reference"]
 
 EPS = 1e-6
 """Floor of the view-summed weight W in :func:`aggregate` (cells with less read as empty)."""
@@ -181,6 +181,32 @@ def splat_points_reference(points: torch.Tensor, feats: torch.Tensor, weights: t
 
 
 @single_thread
+def _check_lift_inputs(coords: torch.Tensor, probs: torch.Tensor, feats: torch.Tensor,
+                       masks: torch.Tensor, n_cont: int,
+                       types: Sequence[str]) -> tuple[tuple[str, ...], dict]:
+    """The entry checks of :func:`lift`: ``(types, sizes)``, the checked types and the named
+    sizes (``B``, ``K``, ``G``, ``C``, ``H``, ``W``); ``ValueError`` saying what is wrong."""
+    types = check_types(types)  # a bare string, unknown or repeated types: errors
+    for t in types:
+        closure_size(t, n_cont)
+    sizes = check_shape(coords, "coords", ("B", "K", "G", 3, "H", "W"))
+    check_shape(probs, "probs", ("B", "K", "G", "H", "W"), sizes)
+    check_shape(feats, "feats", ("B", "K", "C", "H", "W"), sizes)
+    check_shape(masks, "masks", ("B", "K", 1, "H", "W"), sizes)
+    check_nonempty(sizes, "coords")
+    if sizes["G"] != len(types):
+        raise ValueError(f"coords has G={sizes['G']} types but types={tuple(types)} has "
+                         f"{len(types)}; pass the types the network predicts, in order")
+    check_positive_int(n_cont, "n_cont")
+    for x, name in ((coords, "coords"), (feats, "feats")):
+        check_floating(x, name)
+        _check_finite_fast(x, name)
+    check_range(probs, "probs", 0.0, 1.0 + 1e-5, "probabilities P^g")
+    _check_not_half(feats, "feats")
+    check_mask(masks, "masks")
+    return tuple(types), sizes
+
+
 def lift(coords: torch.Tensor, probs: torch.Tensor, feats: torch.Tensor, masks: torch.Tensor,
          resolution: int, n_cont: int = 16,
          types: Sequence[str] = TYPES) -> tuple[torch.Tensor, torch.Tensor]:
@@ -208,24 +234,7 @@ def lift(coords: torch.Tensor, probs: torch.Tensor, feats: torch.Tensor, masks: 
     to the caller; the result is differentiable in all four tensors.
     """
     r = check_resolution(resolution)
-    types = check_types(types)  # a bare string, unknown or repeated types: errors
-    for t in types:
-        closure_size(t, n_cont)
-    sizes = check_shape(coords, "coords", ("B", "K", "G", 3, "H", "W"))
-    check_shape(probs, "probs", ("B", "K", "G", "H", "W"), sizes)
-    check_shape(feats, "feats", ("B", "K", "C", "H", "W"), sizes)
-    check_shape(masks, "masks", ("B", "K", 1, "H", "W"), sizes)
-    check_nonempty(sizes, "coords")
-    if sizes["G"] != len(types):
-        raise ValueError(f"coords has G={sizes['G']} types but types={tuple(types)} has "
-                         f"{len(types)}; pass the types the network predicts, in order")
-    check_positive_int(n_cont, "n_cont")
-    for x, name in ((coords, "coords"), (feats, "feats")):
-        check_floating(x, name)
-        _check_finite_fast(x, name)
-    check_range(probs, "probs", 0.0, 1.0 + 1e-5, "probabilities P^g")
-    _check_not_half(feats, "feats")
-    check_mask(masks, "masks")
+    types, sizes = _check_lift_inputs(coords, probs, feats, masks, n_cont, types)
     b, k, g, _, h, w = coords.shape
     c, bk, hw = sizes["C"], b * k, h * w
     dtype = feats.dtype

@@ -24,6 +24,8 @@ import functools
 
 import torch
 
+__all__ = ["single_thread", "splat_rows", "uses_wide_buffer"]
+
 _CHUNK = 2048  # points per scatter chunk: 2048 x 8 x 17 floats (1.1 MB) stay in cache
 _WIDE_POINTS_PER_CELL = 1.0  # a grid with more points than this x (R+1)^3 uses the wide buffer
 

@@ -49,6 +49,10 @@ from .input_checks import (
 )
 from .pixels import foreground_index, gather_pixels
 
+__all__ = ["check_types", "closure", "closure_size", "coord_loss", "EXTRA_TYPES", "KNOWN_TYPES",
+           "min_closure_distance", "nearest_in_closure", "orbit_representative", "spurious_loss",
+           "symmetry_matrices", "TYPES"]
+
 TYPES: tuple[str, ...] = ("identity", "reflect_y", "rot2_z", "rot4_z", "rot_cont_z")
 
 #: Types beyond the paper's five, usable through ``types=`` wherever a function takes one.

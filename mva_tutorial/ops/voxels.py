@@ -34,6 +34,9 @@ from scipy.spatial import cKDTree
 from .grid import cell_centers_1d
 from .input_checks import check_positive_int, check_resolution, check_shape
 
+__all__ = ["cell_centers", "distance_field", "grid_to_points", "points_to_grid_index",
+           "sample_surface", "surface_distance_reference", "voxelize", "voxelize_in_box"]
+
 _PAIR_CHUNK = 1_000_000  # (triangle, cell) pairs processed at once
 
 

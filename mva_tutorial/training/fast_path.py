@@ -12,7 +12,7 @@ import time
 
 import torch
 
-__all__ = ["ThreadTuner", "check_batch", "fast_step"]
+__all__ = ["check_batch", "fast_step", "ThreadTuner"]
 
 
 def check_batch(batch: dict) -> None:

@@ -22,6 +22,9 @@ from ..ops.coverage import EVIDENCE_EPS, ground_truth_lift
 from ..ops.metrics import iou
 from ..ops.splat import aggregate
 
+__all__ = ["ground_truth_volumes", "raw_splat_iou", "refined_iou", "Refiner", "train_refinement",
+           "train_renderer"]
+
 
 def ground_truth_volumes(items: Sequence[Mapping], n_views: int = 4,
                          use_symmetry: bool = False) -> dict[str, torch.Tensor]:

@@ -28,6 +28,9 @@ import contextlib
 
 import torch
 
+__all__ = ["autocast", "backward_and_step", "DTYPES", "grad_scaler", "PRECISIONS",
+           "resolve_precision"]
+
 PRECISIONS = ("fp32", "bf16", "fp16", "auto")
 DTYPES = {"bf16": torch.bfloat16, "fp16": torch.float16}
 

@@ -30,6 +30,9 @@ from .run_config import RunConfig, TrainConfig
 from .run_state import first_views, to_device
 from .schedules import steps_per_epoch
 
+__all__ = ["allocation_peak", "BYTES_PER_PARAMETER", "format_plan", "measure_step_memory",
+           "plan_run", "saved_tensor_bytes"]
+
 BYTES_PER_PARAMETER = 16  # fp32 weight, gradient and Adam's two moments
 
 

@@ -24,6 +24,8 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
+__all__ = ["BatchStream", "config_difference", "RESUMABLE_CHANGES", "rng_state", "set_rng_state"]
+
 
 class _SkipFirst(torch.utils.data.Sampler):
     """``base``'s indices, the first ``skip`` of one pass dropped."""

@@ -26,6 +26,10 @@ from ..data.sources import parse_data
 from ..models.methods import MODEL_SIZES, loss_weights, method_spec, model_config
 from ..ops.input_checks import check_positive_int
 
+__all__ = ["BUDGET_STEPS", "check_fraction", "check_model_fits_data", "check_train_views",
+           "dataset_config", "Preset", "preset", "PRESET_ALIASES", "preset_names", "PRESETS",
+           "PRETRAIN_STEPS", "resolve_run", "RunConfig", "TrainConfig", "UNIFORM_TYPES"]
+
 PRETRAIN_STEPS = 5000  # warm-up steps of the per-pixel networks at --config reduced
 
 BUDGET_STEPS: Mapping[str, tuple[int, int]] = types.MappingProxyType({

@@ -16,7 +16,7 @@ from pathlib import Path
 from ..models.methods import method_spec
 from ..models.pretrained import read_checkpoint, run_files
 
-__all__ = ["run_record", "run_records", "records_markdown"]
+__all__ = ["records_markdown", "run_record", "run_records"]
 
 
 def _read_log(path: Path) -> list[dict]:

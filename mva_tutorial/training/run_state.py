@@ -48,7 +48,7 @@ from .run_config import RunConfig, TrainConfig, resolve_run
 from .schedules import cosine_schedule, steps_from_epochs, uniform_type_steps
 from .selection import BestState
 
-__all__ = ["RunState", "Stages", "dist_info", "endless_batches", "first_views", "setup_run",
+__all__ = ["dist_info", "endless_batches", "first_views", "RunState", "setup_run", "Stages",
            "to_device"]
 
 
@@ -176,32 +176,22 @@ def _uniform_steps(cfg: TrainConfig, warm, n_warm: int) -> int:
 
 def setup_run(run: RunConfig | TrainConfig, out: str | os.PathLike, device: str = "cpu",
               resume: bool = False, overwrite: bool = False) -> RunState:
-    """Everything before the first step of ``run`` into ``out``; returns its
-    :class:`RunState` (``step`` 0, or the resume file's step with ``resume``).
-
-    ``run`` is a resolved :class:`~mva_tutorial.training.run_config.RunConfig`: the dataset is
-    opened from ``run.data`` and the model built from ``run.model``, no name is resolved here
-    (a :class:`TrainConfig` is resolved first, by
-    :func:`~mva_tutorial.training.run_config.resolve_run`, which refuses (``ValueError``) an
-    unknown method or preset, negative steps and options the method does not have). Refuses an
-    unavailable CUDA, and (``FileExistsError``) an ``out`` that holds a
-    run of the method unless ``resume`` or ``overwrite`` is given
-    (:func:`~mva_tutorial.models.pretrained.check_out_folder`). Logs the ``start`` (``resume``)
-    event into ``<method>_log.running.jsonl``.
+    """Everything before the first step of ``run`` into ``out``: its :class:`RunState`
+    (``step`` 0, or the resume file's step with ``resume``). The dataset is opened from
+    ``run.data`` and the model built from ``run.model``: no name is resolved here (a
+    :class:`TrainConfig` is resolved first by :func:`~.run_config.resolve_run`, which names
+    what is wrong with it). Refuses an unavailable CUDA and (``FileExistsError``) an ``out``
+    holding a run of the method, unless ``resume`` or ``overwrite`` is given
+    (:func:`~mva_tutorial.models.pretrained.check_out_folder`). Logs the ``start``
+    (``resume``) event into ``<method>_log.running.jsonl``.
     """
     run = run if isinstance(run, RunConfig) else resolve_run(run)
     cfg, (lo, hi) = run.train, run.train.train_views
     if device == "cuda" and not torch.cuda.is_available():
         raise ValueError("--device cuda was asked for but torch.cuda.is_available() is False")
     check_out_folder(out, cfg.method, resume, overwrite)
-    rank, world, local_rank = dist_info()
-    if world > 1:
-        dist.init_process_group("nccl" if device == "cuda" else "gloo")
-    dev = torch.device(f"cuda:{local_rank}" if device == "cuda" else "cpu")
+    rank, world, dev = _join(device, cfg.seed)
     cfg = dataclasses.replace(cfg, precision=resolve_precision(cfg.precision, dev))
-    if device == "cpu" and world == 1 and not os.environ.get("OMP_NUM_THREADS"):
-        torch.set_num_threads(min(2, os.cpu_count() or 1))  # OMP_NUM_THREADS, when set, wins
-    torch.manual_seed(cfg.seed + rank)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     train_set, val_set = _open_datasets(cfg, run.data, hi, rank, world)
@@ -213,53 +203,81 @@ def setup_run(run: RunConfig | TrainConfig, out: str | os.PathLike, device: str 
     opt, sched, warm, warm_opt, warm_sched = _optimisers(cfg, model)
     n_warm = cfg.pretrain_steps if warm is not None else 0  # 3D-R2N2 has no warm-up stage
     files = overwrite_files(out, cfg.method) if overwrite else run_files(out, cfg.method)
-    states = {"optimizer": opt, "scheduler": sched}
-    if warm is not None:
-        states.update(warm_optimizer=warm_opt, warm_scheduler=warm_sched)
-    scaler = grad_scaler(cfg.precision, dev)  # fp16 only: its loss scale is resumed too
-    if scaler is not None:
-        states["grad_scaler"] = scaler
+    states = {"optimizer": opt, "scheduler": sched, "warm_optimizer": warm_opt,
+              "warm_scheduler": warm_sched,
+              "grad_scaler": grad_scaler(cfg.precision, dev)}  # fp16 only: its loss scale
+    states = {k: v for k, v in states.items() if v is not None}  # what a resume file holds
     step, seconds_before, extra = _resume_point(cfg, files, model, states, dev, gen, rank,
                                                 resume, overwrite)
-    best = BestState(files["best"])
-    if rank == 0 and (step == 0 or (best.latest_step() or 0) > step):
-        # a run from step 0 selects among its own states only, and a resumed one never among
-        # states of steps it will train again (written after its resume file)
-        best.clear()
-    # one module for both stages, so that one DistributedDataParallel reducer serves both
-    # (the warm-up leaves the 3D parameters unused, hence find_unused_parameters)
-    stages = Stages(training_loss(cfg.method, model), warm)
-    if world > 1:
-        stages = torch.nn.parallel.DistributedDataParallel(
-            stages, find_unused_parameters=warm is not None)
     warm_set, warm_val = copy.copy(train_set), copy.copy(val_set)  # no novel views needed
     warm_set.n_novel = warm_val.n_novel = 0
     t0 = time.time()
     state = RunState(
         cfg=cfg, device=device, dev=dev, rank=rank, world=world, files=files,
         train_set=train_set, val_set=val_set, warm_val=warm_val, model=model, warm=warm,
-        stages=stages, opt=opt, sched=sched, warm_opt=warm_opt, warm_sched=warm_sched,
-        states=states, n_warm=n_warm,
-        n_uniform=_uniform_steps(cfg, warm, n_warm),
-        total=n_warm + cfg.steps, step=step, views=(lo, hi),
+        stages=_stages(cfg, model, warm, world), opt=opt, sched=sched, warm_opt=warm_opt,
+        warm_sched=warm_sched, states=states, n_warm=n_warm,
+        n_uniform=_uniform_steps(cfg, warm, n_warm), total=n_warm + cfg.steps, step=step,
+        views=(lo, hi),
         warm_batches=endless_batches(warm_set, cfg, world, rank, gen, dev.type == "cuda"),
         joint_batches=endless_batches(train_set, cfg, world, rank, gen, dev.type == "cuda"),
         view_rng=torch.Generator().manual_seed(cfg.seed + 1 + step),  # the same on every rank
         # the fast path's thread count that measures fastest, one tuner per stage on the CPU
         tuners={w: ThreadTuner() if dev.type == "cpu" else None for w in (True, False)},
-        best=best, seconds_before=seconds_before, t0=t0, stage_t0=t0, stage_step0=step,
+        best=_selection_store(files["best"], rank, step), seconds_before=seconds_before,
+        t0=t0, stage_t0=t0, stage_step0=step,
         shuffle_gen=gen, replaces=run_files(out, cfg.method) if overwrite else None,
-        scaler=scaler)
+        scaler=states.get("grad_scaler"))
     if "rng" in extra:  # exactly where the killed run stopped
         _restore_streams(state, extra)
-    # a resumed run says so: its log may repeat the steps after the checkpoint
-    state.log({"event": "start" if step == 0 else "resume", "step": step,
-               "config": dataclasses.asdict(cfg), "version": __version__,
-               "world_size": world, "device": device, "threads": torch.get_num_threads(),
-               "warmup_steps": n_warm, "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-               "torch": torch.__version__, "commit": source_commit()})
+    _log_start(state)
     model.train()
     return state
+
+
+def _log_start(state: RunState) -> None:
+    """The ``start`` event, or ``resume`` for a resumed run (its log may repeat the steps
+    after the resume file): the config, the machine and the source."""
+    state.log({"event": "start" if state.step == 0 else "resume", "step": state.step,
+               "config": dataclasses.asdict(state.cfg), "version": __version__,
+               "world_size": state.world, "device": state.device,
+               "threads": torch.get_num_threads(), "warmup_steps": state.n_warm,
+               "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+               "torch": torch.__version__, "commit": source_commit()})
+
+
+def _selection_store(path: Path, rank: int, step: int) -> BestState:
+    """The store of the best validated states: a run from step 0 selects among its own states
+    only, and a resumed one never among states of steps it will train again (written after
+    its resume file)."""
+    best = BestState(path)
+    if rank == 0 and (step == 0 or (best.latest_step() or 0) > step):
+        best.clear()
+    return best
+
+
+def _stages(cfg: TrainConfig, model: torch.nn.Module, warm: torch.nn.Module | None,
+            world: int) -> torch.nn.Module:
+    """One module for both stages, so that one DistributedDataParallel reducer serves both
+    (the warm-up leaves the 3D parameters unused, hence ``find_unused_parameters``)."""
+    stages = Stages(training_loss(cfg.method, model), warm)
+    if world > 1:
+        stages = torch.nn.parallel.DistributedDataParallel(
+            stages, find_unused_parameters=warm is not None)
+    return stages
+
+
+def _join(device: str, seed: int) -> tuple[int, int, torch.device]:
+    """``(rank, world size, device)`` of this process: joins the process group under
+    ``torchrun``, sets the CPU's threads (2 unless ``OMP_NUM_THREADS`` is set) and seeds torch
+    per rank."""
+    rank, world, local_rank = dist_info()
+    if world > 1:
+        dist.init_process_group("nccl" if device == "cuda" else "gloo")
+    if device == "cpu" and world == 1 and not os.environ.get("OMP_NUM_THREADS"):
+        torch.set_num_threads(min(2, os.cpu_count() or 1))  # OMP_NUM_THREADS, when set, wins
+    torch.manual_seed(seed + rank)
+    return rank, world, torch.device(f"cuda:{local_rank}" if device == "cuda" else "cpu")
 
 
 def _restore_streams(state: RunState, extra: dict) -> None:

@@ -12,6 +12,8 @@ from .fast_path import fast_step
 from .mixed_precision import autocast, backward_and_step
 from .run_state import RunState, first_views, to_device
 
+__all__ = ["type_schedule"]
+
 
 def train_step(state: RunState, warming: bool) -> tuple[torch.Tensor, dict]:
     """One optimiser step of the warm-up (``warming``) or the joint stage; returns the loss

@@ -10,6 +10,8 @@ import torch
 
 from ..ops.metrics import batches, iou
 
+__all__ = ["validate", "validate_warmup"]
+
 
 @torch.no_grad()
 def validate(model, dataset, device, n_objects: int, batch_size: int = 4) -> dict:

@@ -36,13 +36,7 @@ __all__ = ["frustum_corners", "occupancy_to_mesh", "plot_camera_frustum", "plot_
            "plot_voxel_convention", "plot_voxels", "projected_silhouette", "set_axes_equal",
            "show_images", "show_render_grid"]
 
-_NAMES = {  # name -> the module of this package that defines it
-    "ARROWS": "pipeline", "BANDS": "pipeline", "HIGHLIGHT": "pipeline", "STAGES": "pipeline",
-    "Stage": "pipeline",
-    "coverage_text": "widgets", "draw_aggregation": "widgets", "draw_method_comparison": "widgets",
-    "iou_text": "widgets", "method_comparison_explorer": "widgets",
-    "method_predictions": "widgets", "plot_evidence_cells": "widgets",
-    "view_count_explorer": "widgets",
-}
+# the modules whose public names (their __all__) this package's namespace holds
+_MODULES = ("pipeline", "widgets")
 
-__getattr__, __dir__ = lazy_exports(__name__, _NAMES)
+__getattr__, __dir__ = lazy_exports(__name__, _MODULES)

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
+__all__ = ["ARROWS", "BANDS", "HIGHLIGHT", "Stage", "STAGES"]
+
 HIGHLIGHT = "#e8590c"
 FILL, FILL_ON, EDGE, TEXT_MUTED = "#e7f0fa", "#fff1e6", "#4a6fa5", "#555555"
 

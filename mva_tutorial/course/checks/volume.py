@@ -137,6 +137,30 @@ def check_aggregate(fn: Callable, hidden: bool = False) -> None:
     passed(check, [c[0] for c in cases])
 
 
+def _weight_mistakes(sd: torch.Tensor) -> list:
+    """The mistakes :func:`check_composite` names in the weights, for the scores
+    ``sd (B, D, H, W)`` (float64)."""
+    return [
+        Mistake("exp overflows for large scores (inf / inf = NaN): "
+                "subtract each ray's largest score before exp",
+                test=lambda x: bool(torch.isnan(x).any())),
+        Mistake("unnormalised weights: the weights of a ray must sum to 1 over its D samples "
+                "(a softmax over depth, not exp or sigmoid alone)", wrong=sd.exp()),
+        Mistake("unnormalised weights: the weights of a ray must sum to 1 over its D samples",
+                test=lambda x: x.dim() == 4 and not torch.isnan(x).any() and not any(
+                    torch.allclose(x.sum(a), torch.ones_like(x.sum(a)), atol=1e-4)
+                    for a in (1, 2, 3))),
+        Mistake("a softmax over an axis of size 1 (the channel axis of scores, or H or W "
+                "of a one-pixel image) gives 1 everywhere: take it over the depth axis D "
+                "(dim 2 of scores)",
+                test=lambda x: bool((x == 1).all())),
+        Mistake("the weights are (B, D, H, W): drop the channel axis of size 1 of scores",
+                test=lambda x: x.dim() == 5),
+    ] + [Mistake("softmax over the wrong axis: over the depth samples D (dim 2 of scores, "
+                 "dim 1 of weights)", wrong=torch.softmax(sd, dim))
+         for dim in (2, 3) if sd.shape[dim] > 1]
+
+
 def check_composite(fn: Callable, hidden: bool = False) -> None:
     """Check ``fn(features (B, C, D, H, W), scores (B, 1, D, H, W), depths (D,)) ->
     (feature (B, C, H, W), weights (B, D, H, W), expected_depth (B, 1, H, W))``, the renderer's
@@ -164,25 +188,7 @@ def check_composite(fn: Callable, hidden: bool = False) -> None:
         exp_f, exp_w, exp_d = composite(f, s, d)
         sd = s.double()[:, 0]
         inputs = describe(args, names)
-        w_mistakes = [
-            Mistake("exp overflows for large scores (inf / inf = NaN): "
-                    "subtract each ray's largest score before exp",
-                    test=lambda x: bool(torch.isnan(x).any())),
-            Mistake("unnormalised weights: the weights of a ray must sum to 1 over its D samples "
-                    "(a softmax over depth, not exp or sigmoid alone)", wrong=sd.exp()),
-            Mistake("unnormalised weights: the weights of a ray must sum to 1 over its D samples",
-                    test=lambda x: x.dim() == 4 and not torch.isnan(x).any() and not any(
-                        torch.allclose(x.sum(a), torch.ones_like(x.sum(a)), atol=1e-4)
-                        for a in (1, 2, 3))),
-            Mistake("a softmax over an axis of size 1 (the channel axis of scores, or H or W "
-                    "of a one-pixel image) gives 1 everywhere: take it over the depth axis D "
-                    "(dim 2 of scores)",
-                    test=lambda x: bool((x == 1).all())),
-            Mistake("the weights are (B, D, H, W): drop the channel axis of size 1 of scores",
-                    test=lambda x: x.dim() == 5),
-        ] + [Mistake("softmax over the wrong axis: over the depth samples D (dim 2 of scores, "
-                     "dim 1 of weights)", wrong=torch.softmax(sd, dim))
-             for dim in (2, 3) if sd.shape[dim] > 1]
+        w_mistakes = _weight_mistakes(s.double()[:, 0])
         compare(check, "weights", weights, exp_w, case, inputs, w_mistakes)
         f_mistakes = [
             Mistake("weight each sample's feature by its weight (not a plain mean over D)",
@@ -254,6 +260,38 @@ def _as_float(check: str, x, what: str, case: str) -> float:
                           f"{type(x).__name__}: {str(x)[:200]}") from None
 
 
+def _wrong_threshold(check: str, case: str, inputs: str, args: tuple, t_got: float,
+                     scores: list, best: float) -> None:
+    """Raise :class:`CheckFailed` for a threshold that is not ``best``, with the likely
+    mistakes that give ``t_got`` on this case."""
+    vp, vg, tp, tg, ts = args
+    ok = [float(t) for t, s in zip(ts, scores) if s >= max(scores) - 1e-9]
+    hints = []
+    if any(abs(t_got - t) < 1e-6 for t in ok):
+        hints.append(f"thresholds {', '.join(f'{t:g}' for t in ok)} tie on validation: "
+                     "take the first of them (np.argmax returns the first maximum)")
+    if abs(t_got - _choose(tp, tg, ts)[1]) < 1e-6 and abs(best - _choose(tp, tg, ts)[1]) \
+            > 1e-6:
+        hints.append("you chose the threshold on the test split; choose it on the "
+                     "validation split, then report the test IoU at it")
+    if abs(t_got - _choose(vp, vg, ts, strict=True)[1]) < 1e-6:
+        hints.append("binarise with probs >= threshold (a probability equal to the "
+                     "threshold counts as occupied), not >")
+    for kw, hint in ((dict(empty=0.0), "IoU of two empty grids is 0 / 0: count it as 1 "
+                      "(a perfect prediction of nothing), as metrics.iou does"),
+                     (dict(pooled=True), "compute one IoU per object and average them "
+                      "(mean per-object IoU), not one IoU of all cells pooled")):
+        if abs(t_got - _choose(vp, vg, ts, **kw)[1]) < 1e-6:
+            hints.append(hint)
+    at = [s for t, s in zip(ts, scores) if abs(float(t) - t_got) < 1e-6]
+    there = f" (validation mean IoU {at[0]:.4g} there)" if at else \
+        " (not one of the thresholds given)"
+    raise CheckFailed(f"{check}: wrong threshold on case '{case}' ({inputs}).\n  "
+                      f"expected {best:g} (best validation mean IoU {max(scores):.4g}), "
+                      f"got {t_got:g}{there}"
+                      + "".join(f"\n  Likely mistake: {h}" for h in hints))
+
+
 def check_threshold_iou(fn: Callable, hidden: bool = False) -> None:
     """Check ``fn(val_probs, val_gt, test_probs, test_gt, thresholds) -> (threshold, test mean
     IoU)``: the threshold with the best mean per-object IoU on validation (the first one on a
@@ -271,32 +309,8 @@ def check_threshold_iou(fn: Callable, hidden: bool = False) -> None:
         iou_got = _as_float(check, iou_got, "test mean IoU", case)
         scores, best = _choose(vp, vg, ts)
         inputs = describe(args, names)
-        ok = [float(t) for t, s in zip(ts, scores) if s >= max(scores) - 1e-9]
         if abs(t_got - best) >= 1e-6:
-            hints = []
-            if any(abs(t_got - t) < 1e-6 for t in ok):
-                hints.append(f"thresholds {', '.join(f'{t:g}' for t in ok)} tie on validation: "
-                             "take the first of them (np.argmax returns the first maximum)")
-            if abs(t_got - _choose(tp, tg, ts)[1]) < 1e-6 and abs(best - _choose(tp, tg, ts)[1]) \
-                    > 1e-6:
-                hints.append("you chose the threshold on the test split; choose it on the "
-                             "validation split, then report the test IoU at it")
-            if abs(t_got - _choose(vp, vg, ts, strict=True)[1]) < 1e-6:
-                hints.append("binarise with probs >= threshold (a probability equal to the "
-                             "threshold counts as occupied), not >")
-            for kw, hint in ((dict(empty=0.0), "IoU of two empty grids is 0 / 0: count it as 1 "
-                              "(a perfect prediction of nothing), as metrics.iou does"),
-                             (dict(pooled=True), "compute one IoU per object and average them "
-                              "(mean per-object IoU), not one IoU of all cells pooled")):
-                if abs(t_got - _choose(vp, vg, ts, **kw)[1]) < 1e-6:
-                    hints.append(hint)
-            at = [s for t, s in zip(ts, scores) if abs(float(t) - t_got) < 1e-6]
-            there = f" (validation mean IoU {at[0]:.4g} there)" if at else \
-                " (not one of the thresholds given)"
-            raise CheckFailed(f"{check}: wrong threshold on case '{case}' ({inputs}).\n  "
-                              f"expected {best:g} (best validation mean IoU {max(scores):.4g}), "
-                              f"got {t_got:g}{there}"
-                              + "".join(f"\n  Likely mistake: {h}" for h in hints))
+            _wrong_threshold(check, case, inputs, args, t_got, scores, best)
         mistakes = [
             Mistake("IoU of two empty grids is 0 / 0: count it as 1 (a perfect prediction of "
                     "nothing), as metrics.iou does, never NaN or 0",
