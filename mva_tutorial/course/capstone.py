@@ -19,6 +19,7 @@ from ..models.methods import build_model, joint_terms, loss_weights
 from ..ops.metrics import THRESHOLDS, best_threshold, iou
 from ..ops.splat import lift
 from ..ops.symmetry import TYPES
+from ..training.trainer import Trainer
 
 __all__ = ["joint_objective", "JOINT_TERMS", "occupancy_iou", "occupancy_probs",
            "train_whole_model"]
@@ -87,18 +88,17 @@ def train_whole_model(train_items: list[dict], steps: int = 60, lift_fn: Callabl
     if model is None:
         model = build_model("ours", "tiny")
     weights = loss_weights("ours", weights)
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
     g = torch.Generator().manual_seed(seed)
-    history = []
-    model.train()
-    for _ in range(steps):
-        idx = torch.randperm(len(train_items), generator=g)[:batch_size].tolist()
-        batch = _batch(train_items, idx)
+
+    def objective(batch: dict) -> dict:
         out = model(batch["rgb"], batch["mask"], lift_fn=lift_fn)
         views = model.render(out["volume"], batch["K"], batch["novel_cam2world"])
-        terms = loss_fn(out, views, batch, weights)
-        opt.zero_grad()
-        terms["total"].backward()
-        opt.step()
-        history.append({k: float(v.detach()) for k, v in terms.items()})
+        return loss_fn(out, views, batch, weights)
+
+    model.train()
+    trainer = Trainer(torch.optim.Adam(model.parameters(), lr=lr), minimise="total")
+    history = trainer.fit(
+        lambda: _batch(train_items,
+                       torch.randperm(len(train_items), generator=g)[:batch_size].tolist()),
+        objective, steps, desc="train the whole model")
     return model.eval(), history

@@ -187,6 +187,7 @@ def fit_refiner(inputs: torch.Tensor, occupancy: torch.Tensor, steps: int = 2000
     from tqdm.auto import tqdm
 
     from ..training.schedules import cosine_schedule
+    from ..training.trainer import Trainer
 
     if inputs.ndim != 5 or occupancy.shape != (inputs.shape[0], *inputs.shape[2:]):
         raise ValueError(f"need inputs (N, C, R, R, R) and occupancy (N, R, R, R), got "
@@ -196,18 +197,20 @@ def fit_refiner(inputs: torch.Tensor, occupancy: torch.Tensor, steps: int = 2000
     torch.manual_seed(seed)
     refiner = Refiner(inputs.shape[1], channels, tuple(widths))
     opt = torch.optim.Adam(refiner.parameters(), lr=lr)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_schedule(steps))
+    trainer = Trainer(opt, torch.optim.lr_scheduler.LambdaLR(opt, cosine_schedule(steps)))
     g = torch.Generator().manual_seed(seed)
     history = []
-    for step in tqdm(range(1, steps + 1), desc="refiner", disable=not progress_on(progress)):
-        idx = torch.randint(0, len(inputs), (batch_size,), generator=g)
-        loss = occupancy_loss(refiner(inputs[idx]), occupancy[idx])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        sched.step()
+
+    def validate(loss, terms) -> None:
+        step = trainer.steps_done
         if val is not None and (step % eval_every == 0 or step == steps):
             history.append({"step": step, "iou": threshold_ious(refiner, *val)})
+
+    with tqdm(total=steps, desc="refiner", disable=not progress_on(progress)) as bar:
+        trainer.fit(lambda: torch.randint(0, len(inputs), (batch_size,), generator=g),
+                    lambda idx: {"vol": occupancy_loss(refiner(inputs[idx]), occupancy[idx])},
+                    steps, record=False, bar=bar,
+                    after_step=validate)
     return refiner.eval(), history
 
 

@@ -2,7 +2,8 @@
 
 With the dataset's NOCS as the "perfect" coordinate network, the splat gives the view-averaged
 colours ``V_bar (3, R, R, R)`` and evidence ``W_bar`` of the surface cells seen; these are the
-inputs the 3D UNet h_psi refines. Two experiments train only the later stages on them:
+inputs the 3D UNet h_psi refines. Two experiments train only the later stages on them, on
+the package's one loop (:class:`~mva_tutorial.training.trainer.Trainer`):
 
 - :func:`train_refinement`: h_psi + the occupancy head learn to turn the splat into a filled
   occupancy grid (IoU far above thresholding the raw evidence);
@@ -21,6 +22,7 @@ from ..models import OccupancyHead, UNet3D, VolumeRenderer, occupancy_loss
 from ..ops.coverage import EVIDENCE_EPS, ground_truth_lift
 from ..ops.metrics import iou
 from ..ops.splat import aggregate
+from .trainer import Trainer
 
 __all__ = ["ground_truth_volumes", "raw_splat_iou", "refined_iou", "Refiner", "train_refinement",
            "train_renderer"]
@@ -73,17 +75,12 @@ def train_refinement(inputs: torch.Tensor, occupancy: torch.Tensor, steps: int =
     """
     torch.manual_seed(seed)
     model = Refiner(inputs.shape[1])
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
     g = torch.Generator().manual_seed(seed)
-    losses = []
-    for _ in range(steps):
-        idx = torch.randint(0, len(inputs), (batch_size,), generator=g)
-        loss = occupancy_loss(model(inputs[idx]), occupancy[idx])
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
-    return model.eval(), losses
+    trainer = Trainer(torch.optim.Adam(model.parameters(), lr=lr))
+    history = trainer.fit(lambda: torch.randint(0, len(inputs), (batch_size,), generator=g),
+                          lambda idx: {"vol": occupancy_loss(model(inputs[idx]), occupancy[idx])},
+                          steps, desc="train the refiner")
+    return model.eval(), [h["vol"] for h in history]
 
 
 @torch.no_grad()
@@ -104,17 +101,17 @@ def train_renderer(volumes: torch.Tensor, K: torch.Tensor, cam2world: torch.Tens
     torch.manual_seed(seed)
     n, v = cam2world.shape[:2]
     renderer = VolumeRenderer(volumes.shape[1], images.shape[-1], **renderer_kw)
-    opt = torch.optim.Adam(renderer.parameters(), lr=lr)
     g = torch.Generator().manual_seed(seed)
-    losses = []
-    for _ in range(steps):
-        pick = torch.randint(0, v, (n, views_per_step), generator=g)  # (N, views_per_step)
+
+    def views() -> torch.Tensor:  # (N, views_per_step) view indices
+        return torch.randint(0, v, (n, views_per_step), generator=g)
+
+    def l1(pick: torch.Tensor) -> dict:
         cams = torch.gather(cam2world, 1, pick[..., None, None].expand(-1, -1, 4, 4))
         target = torch.stack([images[i, pick[i]] for i in range(n)])
         out = renderer(volumes, K, cams)["rgb"]  # (N, views_per_step, 3, H, W)
-        loss = (out - target).abs().mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
-    return renderer.eval(), losses
+        return {"view": (out - target).abs().mean()}
+
+    trainer = Trainer(torch.optim.Adam(renderer.parameters(), lr=lr))
+    history = trainer.fit(views, l1, steps, desc="train the renderer")
+    return renderer.eval(), [h["view"] for h in history]

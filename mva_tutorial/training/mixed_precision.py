@@ -68,18 +68,21 @@ def grad_scaler(precision: str, device: str | torch.device) -> torch.amp.GradSca
 
 
 def backward_and_step(loss: torch.Tensor, optimizer: torch.optim.Optimizer, parameters,
-                      scaler: torch.amp.GradScaler | None, max_norm: float = 5.0) -> None:
-    """``loss.backward()``, the gradient clipped to ``max_norm``, one optimiser step; with a
-    scaler, the scaled loss, the gradients unscaled before the clip, the step skipped when
-    they overflowed."""
+                      scaler: torch.amp.GradScaler | None,
+                      max_norm: float | None = 5.0) -> None:
+    """``loss.backward()``, the gradient of ``parameters`` clipped to ``max_norm`` (None: not
+    clipped), one optimiser step; with a scaler, the scaled loss, the gradients unscaled
+    before the clip, the step skipped when they overflowed."""
     parameters = list(parameters)
     if scaler is None:
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(parameters, max_norm)
+        if max_norm is not None:
+            torch.nn.utils.clip_grad_norm_(parameters, max_norm)
         optimizer.step()
         return
     scaler.scale(loss).backward()
     scaler.unscale_(optimizer)
-    torch.nn.utils.clip_grad_norm_(parameters, max_norm)
+    if max_norm is not None:
+        torch.nn.utils.clip_grad_norm_(parameters, max_norm)
     scaler.step(optimizer)
     scaler.update()

@@ -136,6 +136,8 @@ class RunState:
     shuffle_gen: torch.Generator | None = None  # the batch order of both stages
     replaces: dict | None = None  # an --overwrite run: the files it takes the place of
     scaler: torch.amp.GradScaler | None = None  # --precision fp16's loss scaling
+    # warm-up stage (True) / joint stage (False) -> its Trainer (training.train_step)
+    trainers: dict = dataclasses.field(default_factory=dict)
 
     def seconds(self) -> float:
         """The run's wall time so far, over all its pieces (a resumed run counts the earlier

@@ -57,7 +57,7 @@ from .mixed_precision import PRECISIONS
 from .run_config import RunConfig, TrainConfig, check_train_views, preset_names
 from .run_state import RunState, setup_run
 from .selection import joint_score, warmup_score
-from .train_step import train_step
+from .train_step import next_batch, stage_loss, stage_trainer
 from .validation import validate, validate_warmup
 
 __all__ = ["finish_run", "main", "run_steps", "train"]
@@ -126,27 +126,38 @@ def run_steps(state: RunState, max_steps: int | None = None) -> RunState:
 
 
 def _steps_until(state: RunState, stop: int, bar) -> None:
-    """The loop of :func:`run_steps`: the steps, log records and validations up to ``stop``."""
-    while state.step < stop:
-        warming = state.step < state.n_warm
+    """The loop of :func:`run_steps`: each stage's steps up to ``stop`` on its
+    :class:`~mva_tutorial.training.trainer.Trainer`, with the log records and validations
+    after each step."""
+    for warming in (True, False):
+        end = min(stop, state.n_warm) if warming else stop
+        if state.step >= end:
+            continue
         if not warming and state.step == state.n_warm and state.step > state.stage_step0:
             state.stage_t0, state.stage_step0 = time.time(), state.step  # the warm-up ended
-        loss, terms = train_step(state, warming)
-        state.step += 1
-        bar.update(1)
-        if state.step % 10 == 0 or state.step == state.total:
-            sc = state.warm_sched if warming else state.sched
-            rec = {"step": state.step, "stage": "warmup" if warming else "joint",
-                   "loss": float(loss.detach()), "lr": sc.get_last_lr()[0],
-                   "sec_per_step": ((time.time() - state.stage_t0)
-                                    / max(1, state.step - state.stage_step0)),
-                   **{n: float(v.detach()) for n, v in terms.items()}}
-            shares = getattr(state.warm, "shares", None) if warming else None
-            if shares is not None:  # the network's own mean P^g (the type schedule's log)
-                rec["type_shares"] = dict(zip(state.model.config.types, shares.tolist()))
-            bar.set_postfix(stage=rec["stage"], loss=f"{rec['loss']:.3f}")
-            state.log(rec)
-        _validate_step(state, warming, bar)
+        stage_trainer(state, warming).fit(
+            lambda w=warming: next_batch(state, w), stage_loss(state, warming),
+            end - state.step, record=False, bar=bar,
+            after_step=lambda loss, terms, w=warming: _after_step(state, w, loss, terms, bar))
+
+
+def _after_step(state: RunState, warming: bool, loss: torch.Tensor, terms: dict, bar) -> None:
+    """After a step: the step counted, a log record every 10 steps and at the last, the
+    validation when one is due."""
+    state.step += 1
+    if state.step % 10 == 0 or state.step == state.total:
+        sc = state.warm_sched if warming else state.sched
+        rec = {"step": state.step, "stage": "warmup" if warming else "joint",
+               "loss": float(loss.detach()), "lr": sc.get_last_lr()[0],
+               "sec_per_step": ((time.time() - state.stage_t0)
+                                / max(1, state.step - state.stage_step0)),
+               **{n: float(v.detach()) for n, v in terms.items()}}
+        shares = getattr(state.warm, "shares", None) if warming else None
+        if shares is not None:  # the network's own mean P^g (the type schedule's log)
+            rec["type_shares"] = dict(zip(state.model.config.types, shares.tolist()))
+        bar.set_postfix(stage=rec["stage"], loss=f"{rec['loss']:.3f}")
+        state.log(rec)
+    _validate_step(state, warming, bar)
 
 
 def finish_run(state: RunState, dump_params: bool = False) -> Path:
