@@ -41,33 +41,26 @@ def test_gather_gradcheck():
     assert torch.autograd.gradcheck(lambda v: frustum.gather_frustum(v, corners), (vol,))
 
 
-def _plain(renderer, *args):
-    cache, frustum._CACHE = frustum._CACHE, None
-    try:
-        return renderer(*args)
-    finally:
-        frustum._CACHE = cache
-
-
-def test_renderer_reuse_frustum_same_output_and_cache():
+def test_renderer_corner_cache_same_output_and_reuse():
     torch.manual_seed(0)
     r = VolumeRenderer(4, 32, 8, 8).double()
     vol = torch.randn(2, 4, 8, 8, 8, dtype=torch.float64)
     K = torch.tensor(intrinsics(32), dtype=torch.float64).expand(2, 3, 3)
     cams = torch.tensor(sample_cameras(6, 1), dtype=torch.float64).reshape(2, 3, 4, 4)
     plain = r(vol, K, cams)
-    with frustum.reuse_frustum():
-        first = r(vol, K, cams)
-        assert len(frustum._CACHE) == 1
-        second = r(vol * 2, K, cams)  # the same cameras: the cached corners
-        assert len(frustum._CACHE) == 1
-        r(vol, K, cams.clone())  # other camera tensors: new corners
-        assert len(frustum._CACHE) == 2
-        other = VolumeRenderer(4, 32, 8, 6).double()  # other depth samples: its own corners
-        torch.testing.assert_close(other(vol, K, cams)["rgb"],
-                                   _plain(other, vol, K, cams)["rgb"], atol=1e-12, rtol=0)
-        assert len(frustum._CACHE) == 3
-    assert frustum._CACHE is None  # emptied on exit
+    cache = frustum.CornerCache()
+    first = r(vol, K, cams, corner_cache=cache)
+    assert len(cache) == 1
+    second = r(vol * 2, K, cams, corner_cache=cache)  # the same cameras: the cached corners
+    assert len(cache) == 1
+    r(vol, K, cams.clone(), corner_cache=cache)  # other camera tensors: new corners
+    assert len(cache) == 2
+    other = VolumeRenderer(4, 32, 8, 6).double()  # other depth samples: its own corners
+    torch.testing.assert_close(other(vol, K, cams, corner_cache=cache)["rgb"],
+                               other(vol, K, cams)["rgb"], atol=1e-12, rtol=0)
+    assert len(cache) == 3
+    r(vol, K, cams)  # no cache given: grid_sample, the cache untouched
+    assert len(cache) == 3
     for key in plain:
         torch.testing.assert_close(first[key], plain[key], atol=1e-12, rtol=0)
     torch.testing.assert_close(second["rgb"], r(vol * 2, K, cams)["rgb"], atol=1e-12, rtol=0)

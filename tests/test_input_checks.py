@@ -158,3 +158,25 @@ def test_splat_refuses_negative_and_non_finite_weights():
         splat_points(pts, feats, weights * float("nan"), 4)
     with pytest.raises(TypeError, match="weights must be a floating tensor"):
         splat_points(pts, feats, weights.long(), 4)
+
+
+def test_trusted_inputs_is_scoped_to_its_context_and_thread():
+    """The value checks are skipped only inside trusted_inputs(), in the thread that entered
+    it: another thread running at the same time still checks its inputs."""
+    import threading
+
+    from mva_tutorial.ops.input_checks import check_finite, trusted_inputs, value_checks_on
+
+    seen = []
+    bad = torch.tensor([float("nan")])
+    with trusted_inputs():
+        check_finite(bad, "x")  # skipped here
+        t = threading.Thread(target=lambda: seen.append(value_checks_on()))
+        t.start()
+        t.join()
+        with trusted_inputs(False):
+            assert value_checks_on()
+        assert not value_checks_on()
+    assert seen == [True] and value_checks_on()
+    with pytest.raises(ValueError, match="non-finite"):
+        check_finite(bad, "x")

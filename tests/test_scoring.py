@@ -48,7 +48,8 @@ def test_image_metrics_match_their_definitions(tiny_test):
     batch = torch.utils.data.default_collate([tiny_test[i] for i in range(2)])
     gt = batch["novel_rgb"]  # (B, V, 3, H, W)
     rendered = {"views": gt}
-    model.render = lambda volume, K, cam2world: rendered["views"]  # instance attribute only
+    # an instance attribute only
+    model.render = lambda volume, K, cam2world, corner_cache=None: rendered["views"]
     res = batch_metrics(model, batch, image_metrics=True)
     np.testing.assert_allclose(res["l1x100"], 0.0, atol=1e-6)
     np.testing.assert_allclose(res["ssim"], 1.0, atol=1e-6)

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from ..data.config import INPUT_VIEWS
-from ..ops.frustum import reuse_frustum
+from ..ops.frustum import CornerCache
 from ..ops.metrics import batches, iou
 from ..progress import progress_on
 
@@ -26,13 +26,16 @@ __all__ = ["batch_metrics", "check_compatible", "DEFAULT_VIEWS", "evaluate_metho
 DEFAULT_VIEWS = tuple(range(1, len(INPUT_VIEWS) + 1))  # 1 to 5: every input view count
 
 
-def batch_metrics(model, batch: dict, image_metrics: bool, n_views: int | None = None) -> dict:
+def batch_metrics(model, batch: dict, image_metrics: bool, n_views: int | None = None,
+                  corner_cache: CornerCache | None = None) -> dict:
     """IoU (at ``model.threshold``) and, with ``image_metrics``, L1 x100 / PSNR / SSIM of the
     novel views, for one collated batch, using its first ``n_views`` input views (all: None).
 
     ``batch`` holds ``rgb (B, K, 3, H, W)``, ``mask (B, K, 1, H, W)``, ``occupancy (B, R, R,
     R)``, ``K``, ``novel_cam2world`` and ``novel_rgb (B, V, 3, H, W)``, ``category`` and
     ``object_id``. Returns ``{metric: list of B floats}`` with ``category`` and ``object_id``.
+    ``corner_cache``: the renderer's :class:`~mva_tutorial.ops.frustum.CornerCache`, for a
+    caller that scores the same batch again (several models or view counts).
     """
     from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
@@ -47,7 +50,8 @@ def batch_metrics(model, batch: dict, image_metrics: bool, n_views: int | None =
     res["object_id"] += list(batch["object_id"])
     if not image_metrics:
         return res
-    views = model.render(out["volume"], batch["K"], batch["novel_cam2world"]).clamp(0, 1)
+    views = model.render(out["volume"], batch["K"], batch["novel_cam2world"],
+                         corner_cache=corner_cache).clamp(0, 1)
     gt = batch["novel_rgb"]
     res["l1x100"] += (100 * (views - gt).abs().mean((1, 2, 3, 4))).tolist()
     v, g = views.cpu().numpy(), gt.cpu().numpy()  # (B, V, 3, H, W)
@@ -120,12 +124,14 @@ def evaluate_methods(models: dict, dataset, views: Sequence[int] = DEFAULT_VIEWS
     prepared = list(batches(dataset, batch_size, device, indices=indices))
     if not prepared:
         raise ValueError("no objects to evaluate (empty split or subset)")
-    with reuse_frustum(), torch.inference_mode():  # every batch's cameras: corners once
-        return _evaluate_batches(models, prepared, views, image_metrics, verbose, on_batch)
+    with torch.inference_mode():  # one corner cache: every batch's cameras' corners once
+        return _evaluate_batches(models, prepared, views, image_metrics, verbose, on_batch,
+                                 CornerCache())
 
 
 def _evaluate_batches(models: dict, batches: list, views: list[int], image_metrics: bool,
-                      verbose: bool, on_batch: Callable[[int], None] | None = None) -> dict:
+                      verbose: bool, on_batch: Callable[[int], None] | None = None,
+                      corner_cache: CornerCache | None = None) -> dict:
     """The loop of :func:`evaluate_methods` over prepared ``batches``."""
     from tqdm.auto import tqdm
 
@@ -141,7 +147,7 @@ def _evaluate_batches(models: dict, batches: list, views: list[int], image_metri
             res = defaultdict(list)
             bar.set_postfix(views=k)
             for batch in batches:
-                metrics = batch_metrics(model, batch, image_metrics, k)
+                metrics = batch_metrics(model, batch, image_metrics, k, corner_cache)
                 for key, v in metrics.items():
                     res[key] += v
                 bar.update()

@@ -218,11 +218,14 @@ class VolumeModel(nn.Module):
         self.config.threshold = float(value)
 
     def render(self, volume: torch.Tensor, K: torch.Tensor, cam2world: torch.Tensor,
-               details: bool = False) -> torch.Tensor | dict[str, torch.Tensor]:
+               details: bool = False,
+               corner_cache=None) -> torch.Tensor | dict[str, torch.Tensor]:
         """Render ``volume (B, Cv, R, R, R)`` from query cameras ``K (B, V, 3, 3)`` or
         ``(B, 3, 3)`` and ``cam2world (B, V, 4, 4)``: ``rgb (B, V, 3, H, W)``, or the
-        renderer's dict with ``details=True`` (as :meth:`MultiViewAggregator.render`)."""
-        out = self.renderer(volume, K, cam2world)
+        renderer's dict with ``details=True``. ``corner_cache``: a
+        :class:`~mva_tutorial.ops.frustum.CornerCache` for cameras rendered again
+        (:meth:`mva_tutorial.models.renderer.VolumeRenderer.forward`)."""
+        out = self.renderer(volume, K, cam2world, corner_cache=corner_cache)
         return out if details else out["rgb"]
 
     @torch.no_grad()

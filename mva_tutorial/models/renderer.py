@@ -33,7 +33,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..ops.camera import camera_rays, scale_intrinsics
-from ..ops.frustum import cached_corners, gather_frustum
+from ..ops.frustum import CornerCache, gather_frustum
 from ..ops.grid import to_grid_sample_coords
 from ..ops.input_checks import check_finite, check_floating, check_positive_int, check_shape
 from .unet2d import group_norm_groups
@@ -240,7 +240,7 @@ class VolumeRenderer(nn.Module):
         # converted to the volume's device; their dtype follows the volume's below
         K = torch.as_tensor(K, device=volume.device)
         cam2world = torch.as_tensor(cam2world, device=volume.device)
-        cameras = (K, cam2world)  # as given: the key of frustum.reuse_frustum's corner cache
+        cameras = (K, cam2world)  # as given: the key of the corner cache
         if cam2world.dim() == 3:  # one view per object
             cam2world = cam2world[:, None]
         check_shape(cam2world, "cam2world", ("B", "V", 4, 4), sizes)
@@ -254,8 +254,8 @@ class VolumeRenderer(nn.Module):
         check_finite(cam2world, "cam2world")
         return volume, K, cam2world, cameras, sizes
 
-    def forward(self, volume: torch.Tensor, K: torch.Tensor,
-                cam2world: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, volume: torch.Tensor, K: torch.Tensor, cam2world: torch.Tensor,
+                corner_cache: CornerCache | None = None) -> dict[str, torch.Tensor]:
         """Render ``volume (B, C, R, R, R)`` from V cameras per object.
 
         Args:
@@ -263,6 +263,10 @@ class VolumeRenderer(nn.Module):
             K: ``(B, V, 3, 3)`` or ``(B, 3, 3)`` (shared by the V views) intrinsics at
                 ``image_size``.
             cam2world: ``(B, V, 4, 4)``, or ``(B, 4, 4)`` for one view per object.
+            corner_cache: a :class:`~mva_tutorial.ops.frustum.CornerCache` for a caller that
+                renders the same camera tensors again (the evaluation): their frustum corners
+                are computed once and sampled by ``gather_frustum``, equal to ``grid_sample``
+                up to rounding; None: ``grid_sample`` (:func:`sample_frustum`).
 
         Returns:
             A dict; with ``cam2world (B, V, 4, 4)`` the entries carry the V axis, with
@@ -284,12 +288,13 @@ class VolumeRenderer(nn.Module):
             return pts.view(b, n_views, d_n, g, g, 3)
 
         # the views are folded into the batch axis for the CNNs: feats (B*V, C, D, Hc, Wc);
-        # inside frustum.reuse_frustum() (the evaluation) cameras seen before reuse their corners
-        corners = cached_corners(cameras[0], cameras[1], volume.shape[-1], dtype, points,
-                                 (g, d_n, self.near, self.far, self.image_size))
-        if corners is None:
+        # with a corner cache (the evaluation's) cameras seen before reuse their corners
+        if corner_cache is None:
             feats = sample_frustum(volume, points())
         else:
+            corners = corner_cache.corners(cameras[0], cameras[1], volume.shape[-1], dtype,
+                                           points, (g, d_n, self.near, self.far,
+                                                    self.image_size))
             feats = gather_frustum(volume, corners).view(n, d_n, g, g, -1).permute(0, 4, 1, 2, 3)
         depth_channel = (2 * (depths - self.near) / (self.far - self.near) - 1)
         depth_channel = depth_channel[None, None, :, None, None].expand(1, 1, d_n, g, g)

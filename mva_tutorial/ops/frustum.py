@@ -15,20 +15,19 @@ The result equals :func:`mva_tutorial.models.renderer.sample_frustum` (``grid_sa
 in float64), and comes out directly in the ``channels_last_3d`` layout the occlusion network
 reads, which saves the copy that ``sample_frustum`` needs after ``grid_sample``.
 
-The renderer uses it for cameras it has seen before inside :func:`reuse_frustum` (the
-evaluation); outside it, :func:`mva_tutorial.models.renderer.sample_frustum` is the path and
-the reference.
+The renderer uses it for cameras it has seen before when its caller passes a
+:class:`CornerCache` (the evaluation does); otherwise
+:func:`mva_tutorial.models.renderer.sample_frustum` is the path and the reference.
 """
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass
 
 import torch
 
-__all__ = ["cached_corners", "frustum_corners", "FrustumCorners", "gather_frustum",
-           "reuse_frustum", "sample_frustum_fast"]
+__all__ = ["CornerCache", "frustum_corners", "FrustumCorners", "gather_frustum",
+           "sample_frustum_fast"]
 
 
 @dataclass
@@ -130,37 +129,35 @@ def sample_frustum_fast(volume: torch.Tensor, points: torch.Tensor) -> torch.Ten
     return out.view(b * n_views, d, h, w, volume.shape[1]).permute(0, 4, 1, 2, 3)
 
 
-_CACHE: dict | None = None  # (id K, id cam2world, R, dtype) -> (K, cam2world, corners)
+class CornerCache:
+    """The corners of the cameras a renderer has seen, for a caller that renders the same
+    cameras again: ``renderer(volume, K, cam2world, corner_cache=cache)`` reuses the
+    :class:`FrustumCorners` of camera tensors it has seen (the same ``K`` and ``cam2world``
+    objects, unchanged) and samples by :func:`gather_frustum` instead of ``grid_sample``. The
+    evaluation renders every batch's novel cameras once per method and number of views, so
+    one cache for an evaluation computes each batch's corners once. The cache holds the
+    camera tensors (so their ids stay theirs); it lives as long as its owner keeps it.
 
-
-@contextlib.contextmanager
-def reuse_frustum():
-    """Within this context, a renderer that sees the same camera tensors again (the same
-    ``K`` and ``cam2world`` objects, unchanged) reuses their :class:`FrustumCorners` and samples
-    by :func:`gather_frustum` instead of ``grid_sample``. The evaluation renders every batch's
-    novel cameras once per method and number of views, so the corners are computed once per
-    batch. The cache holds the camera tensors (so their ids stay theirs) and is emptied on exit.
+    >>> cache = CornerCache()
+    >>> len(cache)
+    0
     """
-    global _CACHE
-    outer, _CACHE = _CACHE, {} if _CACHE is None else _CACHE
-    try:
-        yield
-    finally:
-        if outer is None:
-            _CACHE = None
 
+    def __init__(self):
+        self._entries: dict = {}  # (id K, id cam2world, versions, R, dtype, geometry) -> hit
 
-def cached_corners(K: torch.Tensor, cam2world: torch.Tensor, r: int, dtype: torch.dtype,
-                   points_fn, geometry: tuple = ()) -> FrustumCorners | None:
-    """The corners of cameras ``K``, ``cam2world`` inside :func:`reuse_frustum` (computed by
-    ``frustum_corners(points_fn(), r, dtype)`` on first use), or None outside it.
-    ``geometry`` names everything else the points depend on (the renderer's ray grid, depth
-    samples, near, far, image size), so renderers of different geometry never share corners."""
-    if _CACHE is None:
-        return None
-    key = (id(K), id(cam2world), K._version, cam2world._version, r, dtype, *geometry)
-    hit = _CACHE.get(key)
-    if hit is None or hit[0] is not K or hit[1] is not cam2world:
-        hit = (K, cam2world, frustum_corners(points_fn(), r, dtype))
-        _CACHE[key] = hit
-    return hit[2]
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def corners(self, K: torch.Tensor, cam2world: torch.Tensor, r: int, dtype: torch.dtype,
+                points_fn, geometry: tuple = ()) -> FrustumCorners:
+        """The corners of cameras ``K``, ``cam2world`` at grid size ``r`` (computed by
+        ``frustum_corners(points_fn(), r, dtype)`` on first use). ``geometry`` names
+        everything else the points depend on (the renderer's ray grid, depth samples, near,
+        far, image size), so renderers of different geometry never share corners."""
+        key = (id(K), id(cam2world), K._version, cam2world._version, r, dtype, *geometry)
+        hit = self._entries.get(key)
+        if hit is None or hit[0] is not K or hit[1] is not cam2world:
+            hit = (K, cam2world, frustum_corners(points_fn(), r, dtype))
+            self._entries[key] = hit
+        return hit[2]

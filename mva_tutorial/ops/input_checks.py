@@ -9,6 +9,7 @@ what was received, instead of a traceback from deep inside torch.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import numbers
 from collections.abc import Sequence
 
@@ -66,7 +67,9 @@ def check_shape(x: torch.Tensor, name: str, expected: Sequence[Dim], sizes: dict
     return sizes
 
 
-_TRUSTED = [False]  # inside trusted_inputs(): the value checks are skipped
+# inside trusted_inputs(): the value checks are skipped. A context variable, like torch's grad
+# mode: each thread and each asyncio task sees its own setting, scoped by the context manager
+_TRUSTED: contextvars.ContextVar[bool] = contextvars.ContextVar("trusted_inputs", default=False)
 
 
 @contextlib.contextmanager
@@ -80,22 +83,21 @@ def trusted_inputs(enabled: bool = True):
     ``train`` checks every batch once (:func:`mva_tutorial.training.fast_path.check_batch`, one
     synchronisation) and then runs the step inside this context; everywhere else the checks
     stay on."""
-    before = _TRUSTED[0]
-    _TRUSTED[0] = bool(enabled)
+    token = _TRUSTED.set(bool(enabled))
     try:
         yield
     finally:
-        _TRUSTED[0] = before
+        _TRUSTED.reset(token)
 
 
 def value_checks_on() -> bool:
     """False inside :func:`trusted_inputs`: the value checks are skipped."""
-    return not _TRUSTED[0]
+    return not _TRUSTED.get()
 
 
 def check_finite(x: torch.Tensor, name: str) -> None:
     """Raise ``ValueError`` if ``x`` holds NaN or infinity (skipped in :func:`trusted_inputs`)."""
-    if _TRUSTED[0]:
+    if _TRUSTED.get():
         return
     if not bool(torch.isfinite(x).all()):
         n_bad = int((~torch.isfinite(x)).sum())
@@ -127,7 +129,7 @@ def check_range(x: torch.Tensor, name: str, lo: float = 0.0, hi: float | None = 
     tensor (integer probabilities or weights would silently truncate), ``ValueError`` naming
     the range found otherwise. ``what`` says what the values are, for the message."""
     check_floating(x, name)
-    if x.numel() == 0 or _TRUSTED[0]:
+    if x.numel() == 0 or _TRUSTED.get():
         return
     d = x.detach()
     low, high = torch.stack([d.min(), d.max()]).tolist()  # NaN propagates through min / max
@@ -155,7 +157,7 @@ def check_mask(mask: torch.Tensor, name: str = "mask") -> None:
         return
     if mask.is_complex():
         raise TypeError(f"{name} must be bool or real, got {mask.dtype}")
-    if _TRUSTED[0]:
+    if _TRUSTED.get():
         return
     if mask.is_floating_point():
         check_finite(mask, name)
