@@ -2,7 +2,7 @@
 
 Reads the test IoU per category at 4 views from ``docs/results/iou.csv`` (written by
 ``python -m mva_tutorial reproduce``) and the type audit of the shipped ``ours`` on the
-validation split (``python -m mva_tutorial.analysis types``), and prints, per category, ours'
+validation split (``python -m mva_tutorial types``), and prints, per category, ours'
 largest-share type and ``ours - ours_cont``, then the mean lead over the categories where ours
 puts its largest share on another type than ``rot_cont_z`` and over those where it keeps the
 circle (where ours and ours_cont splat the same kind of ring)::
@@ -17,8 +17,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+from mva_tutorial.evaluation.type_report import report_checkpoint
 from mva_tutorial.paths import checkpoint_dir, source_commit
-from mva_tutorial.type_report import report_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 
