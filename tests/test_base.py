@@ -278,7 +278,8 @@ def test_registry_and_weights():
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    from mva_tutorial.training.train import TrainConfig, train
+    from mva_tutorial.training.run_config import TrainConfig
+    from mva_tutorial.training.train import train
 
     out = tmp_path_factory.mktemp("baselines")
     ckpts = {}
@@ -326,7 +327,8 @@ def test_checkpoint_of_another_class_is_refused(trained, tmp_path):
 
 
 def test_no_detach_is_refused_for_r2n2():
-    from mva_tutorial.training.train import TrainConfig, train
+    from mva_tutorial.training.run_config import TrainConfig
+    from mva_tutorial.training.train import train
 
     with pytest.raises(ValueError, match="no-detach"):
         train(TrainConfig(method="r2n2", config="tiny", detach_coords=False), "/tmp/never")

@@ -226,6 +226,7 @@ def _end(proc):
     proc.wait(timeout=30)
 
 
+@pytest.mark.slow
 def test_concurrent_builds_of_different_splits_keep_both(tmp_path):
     root = tmp_path / "shared"
     root.mkdir()

@@ -77,6 +77,7 @@ def _read(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_cli_writes_the_results_folder_with_dashes_for_missing_methods(ckpt_dir, tmp_path,
                                                                        capsys):
     out = tmp_path / "results"

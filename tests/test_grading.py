@@ -164,6 +164,7 @@ def test_grade_gives_masters_full_marks_unfilled_copies_0_and_a_wrong_one_part(t
     assert "master: 19 / 19" in res.stdout and "unfilled: 0 / 19" in res.stdout
 
 
+@pytest.mark.slow
 def test_each_exercise_runs_under_a_time_limit():
     res = grading.run_exercise("while True:\n    pass\n", "", "closure", timeout=3)
     assert not res.passed and res.message == "time limit of 3 s exceeded"

@@ -45,6 +45,7 @@ def _points(rows, student):
     return sum(float(r["points"] or 0) for r in rows if r["student"] == student)
 
 
+@pytest.mark.slow
 def test_refused_inputs_score_0_with_a_message_while_the_rest_is_graded(tmp_path):
     src = _source(tmp_path)
     subs = tmp_path / "subs"
@@ -83,6 +84,7 @@ def test_a_formula_in_a_message_is_escaped(tmp_path):
     assert row["student"] == "'@evil" and row["message"].startswith("'=HYPERLINK")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bad", ["missing_folder/grades.csv", "a_folder"])
 def test_an_unwritable_out_is_refused_before_any_grading(tmp_path, bad):
     src = _source(tmp_path)
@@ -97,6 +99,7 @@ def test_an_unwritable_out_is_refused_before_any_grading(tmp_path, bad):
     assert time.monotonic() - t0 < 60  # refused up front, not after grading
 
 
+@pytest.mark.slow
 def test_build_into_an_unwritable_folder_is_one_error_line(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
@@ -184,6 +187,7 @@ def test_a_killed_run_resumes_without_regrading_the_finished_students(tmp_path):
     assert _points(_rows(out), "s1") == 19
 
 
+@pytest.mark.slow
 def test_duplicated_and_metadata_less_cells_are_graded_with_a_warning(tmp_path):
     src = _source(tmp_path)
     subs = tmp_path / "subs"

@@ -41,6 +41,7 @@ def run(cells, exercise="closure", fn="my_closure", timeout=60, isolation="auto"
                                 isolation)
 
 
+@pytest.mark.slow
 def test_the_master_passes_and_a_stubless_copy_of_its_idea_written_differently_too():
     assert run(master("closure")).passed
     other = """

@@ -10,7 +10,8 @@ import torch
 
 from mva_tutorial.training import mixed_precision as mp
 from mva_tutorial.training.run_config import TrainConfig
-from mva_tutorial.training.train import finish_run, main, run_steps, setup_run
+from mva_tutorial.training.run_state import setup_run
+from mva_tutorial.training.train import finish_run, main, run_steps
 
 
 def test_resolve_precision():

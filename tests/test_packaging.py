@@ -77,6 +77,7 @@ def test_binder_files_name_the_same_pins():
     assert "PYOPENGL_PLATFORM=egl" in (binder / "start").read_text()
 
 
+@pytest.mark.slow
 def test_the_help_lists_every_subcommand():
     proc = subprocess.run([sys.executable, "-m", "mva_tutorial", "--help"], capture_output=True,
                           text=True, timeout=120, cwd=REPO)

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 
 from mva_tutorial.training import plan
@@ -29,6 +30,7 @@ def test_saved_tensor_bytes_counts_each_storage_once_and_skips_parameters():
     assert n == 800
 
 
+@pytest.mark.slow
 def test_the_planned_memory_of_a_step_matches_the_measured_peak(tmp_path):
     """One joint step of the tiny preset at batch 1, measured in a process of its own (the
     weights plus the peak of torch's allocations over the step), against the plan's batch-1
@@ -71,6 +73,7 @@ def test_the_plan_prints_every_figure():
         assert word in text, word
 
 
+@pytest.mark.slow
 def test_train_plan_trains_nothing(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "mva_tutorial", "train", "--config", "tiny",
                            "--out", str(tmp_path / "runs"), "--plan", "--quiet"],

@@ -3,8 +3,9 @@ import json
 import pytest
 import torch
 
+from mva_tutorial.training.run_config import TrainConfig
 from mva_tutorial.training.selection import BestState, joint_score, warmup_score
-from mva_tutorial.training.train import TrainConfig, train
+from mva_tutorial.training.train import train
 
 
 def _net(value: float) -> torch.nn.Linear:

@@ -8,7 +8,8 @@ import torch
 
 from mva_tutorial.models.methods import build_model
 from mva_tutorial.models.pretrained import checkpoint_digest, load_checkpoint, save_checkpoint
-from mva_tutorial.training.train import TrainConfig, train
+from mva_tutorial.training.run_config import TrainConfig
+from mva_tutorial.training.train import train
 
 
 def _cfg(**kw):
@@ -260,7 +261,7 @@ def test_validation_figures_equal_the_evaluation_on_the_same_objects():
     from mva_tutorial.data import MVADataset
     from mva_tutorial.evaluation import evaluate_model
     from mva_tutorial.models.methods import warmup_loss
-    from mva_tutorial.training.train import validate, validate_warmup
+    from mva_tutorial.training.validation import validate, validate_warmup
 
     torch.manual_seed(0)
     model = build_model("ours", "tiny")
@@ -356,7 +357,7 @@ def test_train_views_accepts_the_papers_four_and_a_range(tmp_path, capsys):
 
 def test_setup_run_builds_the_state_and_logs_the_start(tmp_path):
     """setup_run: step 0, both stages' optimisers, the start record, nothing trained yet."""
-    from mva_tutorial.training.train import setup_run
+    from mva_tutorial.training.run_state import setup_run
 
     state = setup_run(_cfg(pretrain_steps=2, steps=3), tmp_path)
     assert (state.step, state.n_warm, state.total, state.views) == (0, 2, 5, (4, 4))
@@ -370,7 +371,7 @@ def test_setup_run_builds_the_state_and_logs_the_start(tmp_path):
 
 
 def test_setup_run_takes_the_alias_and_refuses_an_unknown_preset(tmp_path):
-    from mva_tutorial.training.train import setup_run
+    from mva_tutorial.training.run_state import setup_run
 
     with pytest.raises(ValueError, match="unknown config 'huge'"):
         setup_run(_cfg(config="huge"), tmp_path / "a")
@@ -380,7 +381,8 @@ def test_setup_run_takes_the_alias_and_refuses_an_unknown_preset(tmp_path):
 
 def test_run_steps_runs_n_steps_then_the_rest(tmp_path):
     """run_steps(max_steps=n) advances n steps (the warm-up first); a second call finishes."""
-    from mva_tutorial.training.train import run_steps, setup_run
+    from mva_tutorial.training.run_state import setup_run
+    from mva_tutorial.training.train import run_steps
 
     state = setup_run(_cfg(pretrain_steps=2, steps=3), tmp_path)
     assert run_steps(state, max_steps=3) is state and state.step == 3
@@ -395,7 +397,8 @@ def test_run_steps_runs_n_steps_then_the_rest(tmp_path):
 
 
 def test_finish_run_writes_the_checkpoint_and_the_finished_log(tmp_path):
-    from mva_tutorial.training.train import finish_run, run_steps, setup_run
+    from mva_tutorial.training.run_state import setup_run
+    from mva_tutorial.training.train import finish_run, run_steps
 
     state = run_steps(setup_run(_cfg(steps=2, val_every=2), tmp_path))
     ckpt = finish_run(state)
@@ -436,6 +439,7 @@ def test_a_huge_width_in_a_redigested_checkpoint_is_refused_before_allocating(ti
     assert "unet3d" in out.stdout
 
 
+@pytest.mark.slow
 def test_a_full_disk_is_one_line_and_exit_2(tmp_path):
     """Training into a 64 KiB tmpfs: the first file that does not fit ends the run with
     ``error: no space left on MOUNT while writing PATH`` and exit 2, no traceback and no

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import torch
 
 from mva_tutorial.training.run_config import TrainConfig
-from mva_tutorial.training.train import setup_run
+from mva_tutorial.training.run_state import setup_run
 from mva_tutorial.training.train_step import train_step
 
 
@@ -44,6 +45,7 @@ def test_the_type_schedule_zeroes_the_head_at_its_step(tmp_path):
     assert {"event": "types_compete", "step": 2} in events
 
 
+@pytest.mark.slow
 def test_worker_processes_read_the_objects_lazily_and_train(tmp_path):
     """--workers 2: the training set is read item by item in two spawned worker processes
     (its objects are not held in memory), and the run trains as with none."""

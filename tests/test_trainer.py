@@ -76,7 +76,8 @@ def test_every_training_of_the_package_runs_on_the_trainer(monkeypatch, tmp_path
     Trainer.step (counted), and nowhere else calls an optimiser."""
     from mva_tutorial.training import live_training
     from mva_tutorial.training.run_config import TrainConfig
-    from mva_tutorial.training.train import run_steps, setup_run
+    from mva_tutorial.training.run_state import setup_run
+    from mva_tutorial.training.train import run_steps
 
     steps = []
     real = Trainer.step

@@ -10,8 +10,9 @@ from mva_tutorial.data import MVADataset
 from mva_tutorial.evaluation.analysis import type_shares
 from mva_tutorial.models.methods import build_model, warmup_loss
 from mva_tutorial.training.run_config import TrainConfig
+from mva_tutorial.training.run_state import setup_run
 from mva_tutorial.training.schedules import uniform_type_steps
-from mva_tutorial.training.train import run_steps, setup_run
+from mva_tutorial.training.train import run_steps
 
 
 @pytest.fixture(scope="module")
