@@ -131,24 +131,41 @@ def test_presets_are_hashable_and_carry_the_equal_budgets():
                                                    PRESETS["reduced"].steps)
 
 
-def test_a_run_is_resolved_once_into_its_data_and_model_configs(monkeypatch):
-    """--config is resolved by one call into objects: the preset once, the model config once,
-    with the data's grid and image size; nothing after it needs the name."""
-    from mva_tutorial.models import methods
+def _crossings(fn) -> list[str]:
+    """The package files that ``training/run_config.py`` calls into while ``fn()`` runs, in
+    order, one entry a visit: consecutive calls into one file (a function, then a method of
+    the object it returned) are one visit."""
+    import sys
 
-    calls = {"preset": 0, "model_config": 0}
-    real_preset, real_model_config = run_config.preset, methods.model_config
+    calls = []
 
-    def count(name, real):
-        def wrapped(*a, **k):
-            calls[name] += 1
-            return real(*a, **k)
-        return wrapped
+    def profile(frame, event, arg):
+        if event == "call" and frame.f_back is not None:
+            here = frame.f_code.co_filename.replace("\\", "/")
+            caller = frame.f_back.f_code.co_filename.replace("\\", "/")
+            if caller.endswith("training/run_config.py") and "/mva_tutorial/" in here \
+                    and here != caller:
+                name = here.split("/mva_tutorial/")[1]
+                if not calls or calls[-1] != name:
+                    calls.append(name)
 
-    monkeypatch.setattr(run_config, "preset", count("preset", real_preset))
-    monkeypatch.setattr(run_config, "model_config", count("model_config", real_model_config))
-    run = RunConfig.from_preset("small", method="ours_nosym", seed=3)
-    assert calls == {"preset": 2, "model_config": 1}  # from_preset's and resolve_run's
+    sys.setprofile(profile)
+    try:
+        fn()
+    finally:
+        sys.setprofile(None)
+    return calls
+
+
+def test_a_run_is_resolved_once_into_its_data_and_model_configs():
+    """--config is resolved by one call into objects: run_config enters the method's file once
+    (its weights and model config, with the data's grid and image size) and the --data parser
+    once; only the shared leaf checks (ops/input_checks.py) are called more than once."""
+    box = {}
+    calls = _crossings(lambda: box.update(run=RunConfig.from_preset("small", method="ours_nosym",
+                                                                    seed=3)))
+    assert calls == ["ops/input_checks.py", "models/methods.py", "data/sources.py"]
+    run = box["run"]
     assert run.data is data.CONFIGS["small"] and run.train.config == "reduced"
     assert (run.model.resolution, run.model.image_size) == (run.data.grid, run.data.image_size)
     assert run.model.types == ("identity",) and run.train.train_views == (4, 4)

@@ -4,6 +4,7 @@ import dataclasses
 
 import pytest
 
+from mva_tutorial.models import methods
 from mva_tutorial.training import run_config, run_state
 from mva_tutorial.training.run_config import RunConfig
 from mva_tutorial.training.run_state import setup_run
@@ -18,8 +19,9 @@ def test_setup_run_builds_from_the_objects_and_resolves_no_name(tmp_path, monkey
     def no_names(*a, **k):
         raise AssertionError("setup_run resolved a name")
 
-    for name in ("preset", "dataset_config", "model_config", "resolve_run"):
+    for name in ("preset", "dataset_config", "resolve_method", "resolve_run"):
         monkeypatch.setattr(run_config, name, no_names)
+    monkeypatch.setattr(methods, "model_config", no_names)
     monkeypatch.setattr(run_state, "resolve_run", no_names)
     state = setup_run(run, tmp_path)
     assert state.model.config == run.model and state.model.config.feat_channels == 6

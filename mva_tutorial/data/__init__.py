@@ -48,10 +48,10 @@ from .shapenet import (
     find_shapenet_models,
     load_shapenet_mesh,
 )
-from .shapes import normalize_mesh
+from .shapes import CATEGORIES, normalize_mesh
 
 __all__ = ["DatasetConfig", "CONFIGS", "INPUT_VIEWS", "NOVEL_VIEWS", "get_config",
-           "split_counts", "object_seed", "dataset_root", "normalize_mesh", "build",
+           "split_counts", "object_seed", "dataset_root", "CATEGORIES", "normalize_mesh", "build",
            "build_dataset", "BuildReport", "ensure_dataset", "render_object", "save_arrays",
            "run_jobs", "load_manifest", "check_manifest", "check_manifest_config", "object_path",
            "file_problem", "load_object", "manifest_hash", "built_splits", "ENTRY_KEYS", "SPLITS",

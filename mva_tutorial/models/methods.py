@@ -28,7 +28,8 @@ from .r2n2 import R2N2Config, R2N2Model
 
 __all__ = ["build_model", "CoordWarmup", "DepthPoseWarmup", "DnPLoss", "foreground_shares",
            "joint_terms", "JointLoss", "loss_weights", "method_spec", "METHODS", "MethodSpec",
-           "model_config", "MODEL_SIZES", "PAPER_SCALE", "R2N2Loss", "training_loss",
+           "model_config", "MODEL_SIZES", "PAPER_SCALE", "R2N2Loss", "resolve_method",
+           "training_loss",
            "TrainingLoss", "warmup_loss"]
 
 MODEL_SIZES = ("default", "tiny", "paper")  # the sizes model_config takes
@@ -266,6 +267,33 @@ def model_config(method: str, size: str = "default", **overrides) -> object:
     if size == "paper":
         return spec.config_class(**{**PAPER_SCALE, **kw})
     return spec.config_class(**kw)
+
+
+def resolve_method(method: str, size: str, weights: dict | None = None,
+                   detach_coords: bool = True, types: Sequence[str] | None = None,
+                   **fields) -> tuple[dict[str, float], object]:
+    """A run's ``(loss weights, model config)`` of ``method`` at ``size``: ``weights`` checked
+    (None: the method's defaults), the config with ``fields`` (e.g. the data's
+    ``image_size`` and ``resolution``) and the options ``detach_coords`` and ``types``.
+    ``ValueError`` for an unknown method or an option the method does not have.
+
+    >>> weights, config = resolve_method("ours_nosym", "tiny", resolution=16)
+    >>> sorted(weights), config.types, config.resolution
+    (['coord', 'spurious', 'view', 'vol'], ('identity',), 16)
+    """
+    spec = method_spec(method)
+    names = spec.config_fields()
+    if "detach_coords" in names:
+        fields["detach_coords"] = detach_coords
+    elif not detach_coords:
+        raise ValueError(f"--no-detach has no meaning for {method!r} (it has no coordinates "
+                         "to detach)")
+    if types is not None:
+        if "types" not in names:
+            raise ValueError(f"--types has no meaning for {method!r} (it predicts no symmetry "
+                             "types)")
+        fields["types"] = tuple(types)  # the model config checks them (KNOWN_TYPES)
+    return loss_weights(method, weights), model_config(method, size, **fields)
 
 
 def build_model(method: str, size: str = "default", **overrides) -> nn.Module:

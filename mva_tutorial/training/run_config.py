@@ -23,7 +23,7 @@ from collections.abc import Mapping
 from ..data.config import CONFIGS as DATASET_CONFIGS
 from ..data.config import INPUT_VIEWS, NOVEL_VIEWS, DatasetConfig
 from ..data.sources import parse_data
-from ..models.methods import MODEL_SIZES, loss_weights, method_spec, model_config
+from ..models.methods import MODEL_SIZES, resolve_method
 from ..ops.input_checks import check_positive_int
 
 __all__ = ["BUDGET_STEPS", "check_fraction", "check_model_fits_data", "check_train_views",
@@ -326,7 +326,6 @@ def resolve_run(cfg: TrainConfig, run_preset: Preset | None = None) -> RunConfig
     ``--data`` or ``--train-views``. ``run_preset``: the :class:`Preset` ``cfg`` was expanded
     from (default: the one ``cfg.config`` names).
     """
-    spec = method_spec(cfg.method)  # ValueError for an unknown method
     if cfg.steps < 0 or cfg.pretrain_steps < 0:
         raise ValueError(f"steps and pretrain_steps must be >= 0, got {cfg.steps} and "
                          f"{cfg.pretrain_steps}")
@@ -335,31 +334,17 @@ def resolve_run(cfg: TrainConfig, run_preset: Preset | None = None) -> RunConfig
     check_positive_int(cfg.batch_size, "batch_size (--batch-size)")
     check_positive_int(cfg.val_every, "val_every (--val-every)")
     p = preset(cfg.config) if run_preset is None else run_preset  # ValueError naming presets
+    data = p.dataset
+    # the method's loss weights and model config, the data's grid and image size (ValueError
+    # for an unknown method or an option it does not have)
+    weights, model = resolve_method(cfg.method, p.model, cfg.weights, cfg.detach_coords,
+                                    cfg.types, image_size=data.image_size,
+                                    resolution=data.grid)
     cfg = dataclasses.replace(
         cfg, config=p.name,  # an alias (small) logs as its preset
         data=str(parse_data(cfg.data)),  # ValueError: a bad --data
-        weights=loss_weights(cfg.method, cfg.weights),
-        train_views=check_train_views(cfg.train_views))
-    model = model_config(cfg.method, p.model, image_size=p.dataset.image_size,
-                         resolution=p.dataset.grid, **_model_options(cfg, spec.config_fields()))
-    return RunConfig(train=cfg, data=p.dataset, model=model)
-
-
-def _model_options(cfg: TrainConfig, fields) -> dict:
-    """The model config fields ``cfg`` sets (``detach_coords``, ``types``) among the method's
-    config ``fields``; ``ValueError`` for one the method does not have."""
-    model_kw = {}
-    if "detach_coords" in fields:
-        model_kw["detach_coords"] = cfg.detach_coords
-    elif not cfg.detach_coords:
-        raise ValueError(f"--no-detach has no meaning for {cfg.method!r} (it has no "
-                         "coordinates to detach)")
-    if cfg.types is not None:
-        if "types" not in fields:
-            raise ValueError(f"--types has no meaning for {cfg.method!r} (it predicts no "
-                             "symmetry types)")
-        model_kw["types"] = tuple(cfg.types)  # the model config checks them (KNOWN_TYPES)
-    return model_kw
+        weights=weights, train_views=check_train_views(cfg.train_views))
+    return RunConfig(train=cfg, data=data, model=model)
 
 
 def check_train_views(views) -> tuple[int, int]:
