@@ -231,7 +231,8 @@ class TrainConfig:
     pretrain_steps: int = 0  # warm-up steps of the per-pixel networks alone (before the joint)
     batch_size: int = 4
     n_views: int = 4  # views per object at validation
-    train_views: tuple[int, int] = (4, 4)  # input views per step: K = 4 (paper section 4)
+    train_views: tuple[int, int] = (4, 4)  # input views per step: K = 4 (paper section 4); a
+    # command line's "K" or "LO-HI" until resolve_run parses it (check_train_views)
     n_novel: int = len(NOVEL_VIEWS)
     lr: float = 1e-3
     val_every: int = 250

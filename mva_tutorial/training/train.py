@@ -54,7 +54,7 @@ from ..ops.metrics import choose_threshold
 from ..progress import add_quiet_argument, progress_on
 from ..user_errors import run_command
 from .mixed_precision import PRECISIONS
-from .run_config import RunConfig, TrainConfig, check_train_views, preset_names
+from .run_config import RunConfig, TrainConfig, preset_names
 from .run_state import RunState, setup_run
 from .selection import joint_score, warmup_score
 from .train_step import next_batch, stage_loss, stage_trainer
@@ -324,7 +324,7 @@ def _main(args) -> int:
                                    ("batch_size", args.batch_size),
                                    ("val_every", args.val_every)) if v is not None}
     if args.train_views is not None:
-        overrides["train_views"] = check_train_views(args.train_views)
+        overrides["train_views"] = args.train_views  # "K" or "LO-HI": parsed by the resolution
     run = RunConfig.from_preset(  # the one resolution of --config: objects from here on
         args.config, method=args.method, seed=args.seed,
         detach_coords=not args.no_detach, fast=not args.no_fast, select=not args.no_select,
