@@ -119,11 +119,11 @@ def _item(k=4, size=32):
 
 def test_sym_pred_has_a_coordinate_and_a_probability_map_per_type_and_view():
     model = build_model("ours", "tiny")
-    fig, pred = plot_sym_pred(model, _item(), views=4)
+    fig, pred = plot_sym_pred(model, _item(), n_views=4)
     assert len(fig.axes) == 4 * (2 + 2 * 5)
     assert pred["coords"].shape == (4, 5, 3, 32, 32)
     with pytest.raises(ValueError, match="views must be >= 1"):
-        plot_sym_pred(model, _item(), views=0)
+        plot_sym_pred(model, _item(), n_views=0)
 
 
 @pytest.mark.parametrize("method", ["ours", "ours_nosym", "dnp"])

@@ -125,11 +125,11 @@ def test_the_command_audits_a_checkpoint_and_refuses_a_baseline(tmp_path, capsys
 
 def test_the_per_type_figure_has_one_row_a_type(val_items):
     model = _model()
-    fig, shares = plot_type_rows(model, val_items[0], views=4)
+    fig, shares = plot_type_rows(model, val_items[0], n_views=4)
     assert len(fig.axes) == (1 + 5) * 8
     assert list(shares) == list(model.config.types) and abs(sum(shares.values()) - 1) < 1e-5
     with pytest.raises(ValueError, match="views must be >= 1"):
-        plot_type_rows(model, val_items[0], views=0)
+        plot_type_rows(model, val_items[0], n_views=0)
 
 
 def test_the_continuous_share_by_radius_counts_every_foreground_pixel(val_items):

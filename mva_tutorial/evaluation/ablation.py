@@ -31,15 +31,15 @@ ABLATION: dict[str, str] = {
 """The three methods of the ablation, in order, and what f_theta predicts in each."""
 
 
-def symmetry_ablation(iou_rows: Iterable[Row], l1_rows: Iterable[Row], views: int = 4
+def symmetry_ablation(iou_rows: Iterable[Row], l1_rows: Iterable[Row], n_views: int = 4
                       ) -> list[dict]:
     """One dict per evaluated method of :data:`ABLATION` (in its order): ``method``,
-    ``types`` (what f_theta predicts), ``iou`` and ``l1x100`` (the means at ``views`` views,
+    ``types`` (what f_theta predicts), ``iou`` and ``l1x100`` (the means at ``n_views`` views,
     None where not evaluated) and ``gain_over_identity`` (IoU points over ``ours_nosym``; None
     without it). Rows are ``(method, views, category, value)``
     (:func:`~mva_tutorial.evaluation.tables.metric_rows`)."""
-    iou = {m: v for m, k, c, v in iou_rows if k == views and c == "mean"}
-    l1 = {m: v for m, k, c, v in l1_rows if k == views and c == "mean"}
+    iou = {m: v for m, k, c, v in iou_rows if k == n_views and c == "mean"}
+    l1 = {m: v for m, k, c, v in l1_rows if k == n_views and c == "mean"}
     base = iou.get("ours_nosym")
     out = []
     for m, types in ABLATION.items():
@@ -51,7 +51,7 @@ def symmetry_ablation(iou_rows: Iterable[Row], l1_rows: Iterable[Row], views: in
     return out
 
 
-def ablation_markdown(records: Sequence[dict], views: int = 4) -> str:
+def ablation_markdown(records: Sequence[dict], n_views: int = 4) -> str:
     """The ablation as a markdown table and one sentence that splits ours' gain (empty string
     with fewer than two methods)."""
     if len(records) < 2:
@@ -60,7 +60,7 @@ def ablation_markdown(records: Sequence[dict], views: int = 4) -> str:
     def cell(v, fmt):
         return "-" if v is None else format(v, fmt)
 
-    lines = [f"| method | f_theta predicts | IoU, {views} views | L1 x100, {views} views | "
+    lines = [f"| method | f_theta predicts | IoU, {n_views} views | L1 x100, {n_views} views | "
              "IoU points over identity only |", "|---|---|---|---|---|"]
     for r in records:
         lines.append(f"| {r['method']} | {r['types']} | {cell(r['iou'], '.3f')} | "

@@ -197,8 +197,8 @@ def plot_type_maps(model, item: dict, view: int = 0, size: float = 1.6):
     return fig, pred
 
 
-def plot_sym_pred(model, item: dict, views: int = 4, size: float = 1.1):
-    """The paper's appendix figure ``sym_pred`` for one object: for each of the first ``views``
+def plot_sym_pred(model, item: dict, n_views: int = 4, size: float = 1.1):
+    """The paper's appendix figure ``sym_pred`` for one object: for each of the first ``n_views``
     input images, the predicted coordinate ``C^g`` (as a NOCS colour) and its probability
     ``P^g`` of every symmetry type ``g``, then the true NOCS.
 
@@ -211,9 +211,9 @@ def plot_sym_pred(model, item: dict, views: int = 4, size: float = 1.1):
     Returns ``(fig, prediction)`` with :func:`predict_types`'s dict. Convention: coordinates
     are centred canonical, drawn as ``C + 0.5`` (the NOCS colours), background white.
     """
-    k = min(int(views), item["rgb"].shape[0])
+    k = min(int(n_views), item["rgb"].shape[0])
     if k < 1:
-        raise ValueError(f"views must be >= 1, got {views}")
+        raise ValueError(f"n_views must be >= 1, got {n_views}")
     pred = predict_types(model, item["rgb"][:k], item["mask"][:k])
     types = model.config.types
     cols = 2 + 2 * len(types)

@@ -140,8 +140,8 @@ def _view_claims(t: dict) -> list[Claim]:
     return out
 
 
-def paper_claims(iou_rows: Iterable[Row], l1_rows: Iterable[Row], views: int = 4) -> list[Claim]:
-    """Every finding of the paper that the results can test, at ``views`` input views (the
+def paper_claims(iou_rows: Iterable[Row], l1_rows: Iterable[Row], n_views: int = 4) -> list[Claim]:
+    """Every finding of the paper that the results can test, at ``n_views`` input views (the
     paper's tables use 4) and across the view counts evaluated.
 
     Args:
@@ -150,9 +150,9 @@ def paper_claims(iou_rows: Iterable[Row], l1_rows: Iterable[Row], views: int = 4
             :func:`~mva_tutorial.evaluation.tables.metric_rows`).
     """
     t, t1 = _table(iou_rows), _table(l1_rows)
-    return (_ranking_claims(t, PAPER_IOU, "IoU", views) + _ranking_claims(t1, PAPER_L1, "L1",
-                                                                          views)
-            + _symmetry_claims(t, views) + _view_claims(t))
+    return (_ranking_claims(t, PAPER_IOU, "IoU", n_views)
+            + _ranking_claims(t1, PAPER_L1, "L1", n_views)
+            + _symmetry_claims(t, n_views) + _view_claims(t))
 
 
 def claims_markdown(claims: Sequence[Claim], title: str = "") -> str:

@@ -90,9 +90,10 @@ def check_compatible(model, batch: dict, name: str) -> None:
                          "it on the dataset config it was trained on (--config)")
 
 
-def format_means(name: str, k: int, res: dict, image_metrics: bool) -> str:
-    """One progress line: ``name``'s mean metrics with ``k`` views over the lists in ``res``."""
-    msg = f"  {name} views={k}: IoU {np.mean(res['iou']):.3f}"
+def format_means(name: str, n_views: int, res: dict, image_metrics: bool) -> str:
+    """One progress line: ``name``'s mean metrics with ``n_views`` views over the lists in
+    ``res``."""
+    msg = f"  {name} views={n_views}: IoU {np.mean(res['iou']):.3f}"
     if image_metrics:
         msg += (f"  L1x100 {np.mean(res['l1x100']):.2f}  PSNR {np.mean(res['psnr']):.2f}  "
                 f"SSIM {np.mean(res['ssim']):.3f}")

@@ -101,7 +101,7 @@ def _cell(v: float | None, fmt: str, missing: str) -> str:
     return missing if v is None else format(v, fmt)
 
 
-def markdown_table(rows: Iterable[Row], methods: Sequence[str], views: int = 4,
+def markdown_table(rows: Iterable[Row], methods: Sequence[str], n_views: int = 4,
                    paper: Mapping[str, Mapping[str, float | None]] | None = None,
                    fmt: str = ".3f", title: str = "") -> str:
     """A Markdown table in the layout of the paper's Tables 1 and 2: the 13 categories and
@@ -112,8 +112,8 @@ def markdown_table(rows: Iterable[Row], methods: Sequence[str], views: int = 4,
     lines = ([f"**{title}**", ""] if title else []) + [head,
                                                        "|" + "---|" * (len(COLUMNS) + 1)]
     for m in methods:
-        vals = [table.get((m, views, c)) for c in COLUMNS]
-        lines.append(f"| {m} (this run, {views} views) | "
+        vals = [table.get((m, n_views, c)) for c in COLUMNS]
+        lines.append(f"| {m} (this run, {n_views} views) | "
                      + " | ".join(_cell(v, fmt, "-") for v in vals) + " |")
         if paper is not None and m in paper:
             pv = [paper[m].get(c) for c in COLUMNS]

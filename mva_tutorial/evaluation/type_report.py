@@ -208,7 +208,7 @@ def report_checkpoint(path, split: str = "val", n_views: int = 4) -> TypeReport:
                        checkpoint_spurious_weight(ckpt))
 
 
-def plot_type_rows(model, item: dict, views: int = 4, size: float = 1.0):
+def plot_type_rows(model, item: dict, n_views: int = 4, size: float = 1.0):
     """The paper's per-type figure (its appendix, ``sym_pred``) for one object: one row a type,
     the predicted coordinates ``C^g`` of every input view as NOCS colours on the left and their
     probabilities ``P^g`` on the right; the first row holds the input images and the true NOCS.
@@ -216,7 +216,7 @@ def plot_type_rows(model, item: dict, views: int = 4, size: float = 1.0):
     Args:
         model: a model with ``encoder`` and ``config.types``.
         item: a dataset item: ``rgb (K, 3, H, W)``, ``mask (K, 1, H, W)``,
-            ``nocs (K, 3, H, W)``, ``category``; its first ``views`` views are drawn.
+            ``nocs (K, 3, H, W)``, ``category``; its first ``n_views`` views are drawn.
 
     Returns ``(fig, shares)``, ``shares`` the mean ``P^g`` over the drawn foreground pixels
     (``{type: share}``), also printed in the row labels.
@@ -227,9 +227,9 @@ def plot_type_rows(model, item: dict, views: int = 4, size: float = 1.0):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    k = min(int(views), item["rgb"].shape[0])
+    k = min(int(n_views), item["rgb"].shape[0])
     if k < 1:
-        raise ValueError(f"views must be >= 1, got {views}")
+        raise ValueError(f"n_views must be >= 1, got {n_views}")
     mask = item["mask"][:k]
     pred = encode_types(model, item["rgb"][:k], mask)
     types = tuple(model.config.types)

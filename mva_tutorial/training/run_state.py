@@ -64,11 +64,11 @@ def to_device(batch: dict, device) -> dict:
             for k, v in batch.items()}
 
 
-def first_views(batch: dict, k: int) -> dict:
-    """Keep the first ``k`` input views ``(B, k, ...)`` of a batch's ``rgb``, ``mask``,
+def first_views(batch: dict, n_views: int) -> dict:
+    """Keep the first ``n_views`` input views ``(B, n_views, ...)`` of a batch's ``rgb``, ``mask``,
     ``cam2world``, ``nocs``, ``depth`` and ``view_ids`` (the loader shuffles their order)."""
     keys = ("rgb", "mask", "cam2world", "nocs", "depth", "view_ids")
-    return {n: v[:, :k] if n in keys else v for n, v in batch.items()}
+    return {n: v[:, :n_views] if n in keys else v for n, v in batch.items()}
 
 
 def endless_batches(dataset, cfg: TrainConfig, world: int, rank: int,
