@@ -42,8 +42,7 @@ def test_the_gradient_is_clipped_to_max_norm():
 
 def test_a_non_finite_loss_is_refused_before_any_parameter_moves():
     w = torch.nn.Parameter(torch.tensor([1.0]))
-    t = Trainer(torch.optim.SGD([w], lr=1.0))
-    t.steps_done = 7
+    t = Trainer(torch.optim.SGD([w], lr=1.0), first_step=7)
     with pytest.raises(FloatingPointError, match=r"non-finite loss at step 7: \{'x': nan\}"):
         t.step(None, lambda _: {"x": w.sum() * float("nan")})
     assert float(w) == 1.0 and w.grad is None
@@ -72,8 +71,9 @@ def test_fit_calls_the_hooks_in_order_and_records_every_step():
 
 
 def test_every_training_of_the_package_runs_on_the_trainer(monkeypatch, tmp_path):
-    """The command line's stages, the live trainings and the capstone each step through
-    Trainer.step (counted), and nowhere else calls an optimiser."""
+    """The command line's two stages (one trainer each) and a live training step through
+    Trainer.step (counted); the capstone and the ceiling have no backward pass of their own
+    (the test below)."""
     from mva_tutorial.training import live_training
     from mva_tutorial.training.run_config import TrainConfig
     from mva_tutorial.training.run_state import setup_run
@@ -95,3 +95,21 @@ def test_every_training_of_the_package_runs_on_the_trainer(monkeypatch, tmp_path
     vols = torch.rand(6, 4, 8, 8, 8)
     live_training.train_refinement(vols, vols[:, 0] > 0.5, steps=3)
     assert len(steps) == 3
+
+
+def test_no_module_but_the_trainer_runs_a_backward_pass():
+    """Every training goes through Trainer.step: outside trainer.py and the backward of
+    mixed_precision.py, no module of the package calls ``.backward()``."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "mva_tutorial"
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        if path.name in ("trainer.py", "mixed_precision.py"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
+                    and node.func.attr == "backward":
+                found.append(f"{path.relative_to(root)}:{node.lineno}")
+    assert found == []

@@ -29,8 +29,7 @@ from .r2n2 import R2N2Config, R2N2Model
 __all__ = ["build_model", "CoordWarmup", "DepthPoseWarmup", "DnPLoss", "foreground_shares",
            "joint_terms", "JointLoss", "loss_weights", "method_spec", "METHODS", "MethodSpec",
            "model_config", "MODEL_SIZES", "PAPER_SCALE", "R2N2Loss", "resolve_method",
-           "training_loss",
-           "TrainingLoss", "warmup_loss"]
+           "training_loss", "TrainingLoss", "warmup_loss"]
 
 MODEL_SIZES = ("default", "tiny", "paper")  # the sizes model_config takes
 

@@ -35,7 +35,8 @@ def stage_trainer(state: RunState, warming: bool) -> Trainer:
         fast = (lambda batch: fast_step(batch, tuner)) if state.cfg.fast else None
         state.trainers[warming] = Trainer(opt, sched, state.cfg.weights, max_norm=5.0,
                                           scaler=state.scaler, context=fast,
-                                          clip=state.model.parameters())
+                                          clip=state.model.parameters(),
+                                          first_step=state.step)
     return state.trainers[warming]
 
 
@@ -44,7 +45,6 @@ def next_batch(state: RunState, warming: bool) -> dict:
     warm-up step: the warm-up's with ``cfg.n_views`` views, the joint stage's with a number of
     views drawn in ``state.views``."""
     cfg = state.cfg
-    stage_trainer(state, warming).steps_done = state.step  # the step its messages name
     if warming:
         type_schedule(state)
         return to_device(first_views(next(state.warm_batches), cfg.n_views), state.dev)

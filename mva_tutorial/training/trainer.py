@@ -43,6 +43,8 @@ class Trainer:
         clip: the parameters whose gradient norm is clipped (default: the optimiser's).
         minimise: the name of the one term to minimise as it is (a loss function that returns
             its own weighted ``total``, as notebook 09's does), instead of a weighted sum.
+        first_step: the step the first :meth:`step` takes, for the error messages (a resumed
+            run, or a stage that starts after another).
         scaler: a ``torch.amp.GradScaler`` (fp16), or None.
         context: ``batch -> context manager`` around each step's forward and backward (the
             command line's fast path); None: none.
@@ -56,7 +58,7 @@ class Trainer:
                  scaler: torch.amp.GradScaler | None = None,
                  context: Callable[[object], contextlib.AbstractContextManager] | None = None,
                  clip: Iterable[torch.nn.Parameter] | None = None,
-                 minimise: str | None = None):
+                 minimise: str | None = None, first_step: int = 0):
         if weights is not None and minimise is not None:
             raise ValueError("give weights (a weighted sum of the terms) or minimise (one "
                              "term), not both")
@@ -65,7 +67,7 @@ class Trainer:
         self.max_norm, self.context, self.minimise = max_norm, context, minimise
         self.clip = (list(clip) if clip is not None
                      else [p for g in optimizer.param_groups for p in g["params"]])
-        self.steps_done = 0  # steps this trainer has taken (the error messages' step)
+        self.steps_done = first_step  # the step the next step() takes (its messages name it)
 
     def loss(self, terms: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """What a step minimises: the term ``minimise``, or the weighted sum of ``terms``
@@ -101,11 +103,10 @@ class Trainer:
         return loss, terms
 
     def fit(self, batches: Callable[[], object], loss_fn: LossFn, steps: int, *,
-            before_step: Callable[[], None] | None = None,
             after_step: Callable[[torch.Tensor, dict], None] | None = None,
             record: bool = True, desc: str | None = None, bar=None) -> list[dict]:
-        """``steps`` steps: each calls ``before_step()``, draws ``batches()``, takes
-        :meth:`step` and calls ``after_step(loss, terms)``.
+        """``steps`` steps: each draws ``batches()``, takes :meth:`step` and calls
+        ``after_step(loss, terms)``.
 
         Returns the float value of every term of every step (``record``; an empty list
         otherwise, which spares a GPU a synchronisation a step). ``bar``: the tqdm bar to
@@ -121,8 +122,6 @@ class Trainer:
         history: list[dict] = []
         try:
             for _ in range(steps):
-                if before_step is not None:
-                    before_step()
                 loss, terms = self.step(batches(), loss_fn)
                 if record:
                     history.append({n: float(v.detach()) for n, v in terms.items()})
